@@ -1,0 +1,346 @@
+//! DERL's reward language: a typed little language for reward formulas, with a
+//! sound checker, a reference interpreter, a Cranelift JIT and a decoding
+//! automaton derived from the same grammar.
+//!
+//! Data flows one way: text → tokens → syntax tree ([`syntax`]) → checked program
+//! ([`resolve`], [`program`], [`check`]) → interpreter ([`interp`]) | JIT
+//! ([`jit`]) | formatter ([`format`]); and grammar → automaton → masks
+//! ([`automaton`]). See `ARCHITECTURE.md`.
+//!
+//! ```
+//! let file = derl::SourceFile::new("r.drl", "0.4 * g1 + 0.6 * g2");
+//! let options = derl::Options { domain: Some("paper_math".into()), ..Default::default() };
+//! let compiled = derl::compile(&file, &options);
+//! assert!(!compiled.has_errors());
+//! let program = compiled.program.unwrap();
+//! assert_eq!(program.primitives().len(), 4);
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod automaton;
+pub mod batch;
+pub mod check;
+pub mod diag;
+pub mod domain;
+pub mod format;
+pub mod interp;
+pub mod jit;
+pub mod program;
+pub mod resolve;
+pub mod semantics;
+pub mod syntax;
+pub mod validate;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+pub use batch::{BatchBuf, BatchError, BatchView};
+pub use diag::{Diagnostic, Severity};
+pub use program::Program;
+pub use syntax::Limits;
+use syntax::ast::{ItemKind, Module};
+
+/// A named source text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SourceFile {
+    /// How diagnostics name it (a path, or `<stdlib>/NAME.drl`).
+    pub name: String,
+    /// The text.
+    pub text: String,
+}
+
+impl SourceFile {
+    /// A source file from a name and a text.
+    pub fn new(name: impl Into<String>, text: impl Into<String>) -> SourceFile {
+        SourceFile {
+            name: name.into(),
+            text: text.into(),
+        }
+    }
+}
+
+/// How a lint is treated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LintLevel {
+    /// Dropped.
+    Allow,
+    /// Reported; the file is still accepted.
+    Warn,
+    /// Reported as an error.
+    Deny,
+}
+
+/// Lint levels from `--allow CODE`, `--deny CODE` and `--deny warnings`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LintLevels {
+    /// Per-code levels; later entries win.
+    pub levels: Vec<(String, LintLevel)>,
+    /// `--deny warnings`: every warning not explicitly allowed is an error.
+    pub deny_warnings: bool,
+}
+
+impl LintLevels {
+    /// The level of warning `code`.
+    pub fn level(&self, code: &str) -> LintLevel {
+        let explicit = self
+            .levels
+            .iter()
+            .rev()
+            .find(|(c, _)| c == code)
+            .map(|(_, l)| *l);
+        match explicit {
+            Some(l) => l,
+            None if self.deny_warnings => LintLevel::Deny,
+            None => LintLevel::Warn,
+        }
+    }
+
+    /// Applies the levels to warnings (errors are never allowed away).
+    pub fn apply(&self, diags: Vec<Diagnostic>) -> Vec<Diagnostic> {
+        diags
+            .into_iter()
+            .filter_map(|mut d| {
+                if d.severity != Severity::Warning {
+                    return Some(d);
+                }
+                match self.level(d.code) {
+                    LintLevel::Allow => None,
+                    LintLevel::Warn => Some(d),
+                    LintLevel::Deny => {
+                        d.severity = Severity::Error;
+                        d.notes.push(format!("`{}` is denied (--deny)", d.code));
+                        Some(d)
+                    }
+                }
+            })
+            .collect()
+    }
+}
+
+/// What a compile may use and how strict it is.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// A domain used by every file, as if it began with `use DOMAIN;` (what
+    /// `--domain` sets; needed for bare-expression files).
+    pub domain: Option<String>,
+    /// Extra directories searched for `DOMAIN.drl` before the embedded stdlib.
+    pub stdlib_dirs: Vec<PathBuf>,
+    /// Resource limits for the parser.
+    pub limits: Limits,
+    /// Checker thresholds.
+    pub check: check::CheckOptions,
+    /// Lint levels.
+    pub lints: LintLevels,
+    /// Skip the checker (name resolution only).
+    pub skip_check: bool,
+}
+
+/// The result of compiling one file.
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    /// The files the diagnostics refer to: 0 is the compiled file, then the
+    /// domains it used.
+    pub files: Vec<SourceFile>,
+    /// The syntax tree, when the file parsed.
+    pub module: Option<Module>,
+    /// The resolved program, when the file has a reward and no error.
+    pub program: Option<Program>,
+    /// What the checker proved (`None` when it did not run).
+    pub report: Option<check::Report>,
+    /// All errors and warnings, in source order.
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl Compiled {
+    /// True when any diagnostic is an error.
+    pub fn has_errors(&self) -> bool {
+        self.diagnostics.iter().any(Diagnostic::is_error)
+    }
+
+    /// The proven reward range, if the checker proved one.
+    pub fn range(&self) -> Option<(f64, f64)> {
+        self.report.as_ref().and_then(|r| r.range)
+    }
+}
+
+#[derive(Debug)]
+struct LoadedDomain {
+    file: SourceFile,
+    module: Option<Module>,
+    diagnostics: Vec<Diagnostic>,
+}
+
+/// Compiles reward files; caches parsed domains, so compiling many formulas over
+/// one domain parses the domain once. Shareable across threads.
+#[derive(Debug)]
+pub struct Compiler {
+    options: Options,
+    domains: Mutex<HashMap<String, Arc<LoadedDomain>>>,
+}
+
+impl Compiler {
+    /// A compiler with these options.
+    pub fn new(options: Options) -> Compiler {
+        Compiler {
+            options,
+            domains: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The options.
+    pub fn options(&self) -> &Options {
+        &self.options
+    }
+
+    fn load_domain(&self, name: &str) -> Result<Arc<LoadedDomain>, domain::FindError> {
+        if let Some(d) = self
+            .domains
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(name)
+        {
+            return Ok(d.clone());
+        }
+        let text = domain::find(name, &self.options.stdlib_dirs)?;
+        let file = SourceFile::new(text.display_name(), text.text);
+        let parsed = syntax::parse(&file.text, &self.options.limits);
+        let mut diagnostics = parsed.diagnostics;
+        if let Some(m) = &parsed.module {
+            for item in &m.items {
+                let what = match &item.kind {
+                    ItemKind::Use(_) => "`use`",
+                    ItemKind::Let { .. } => "`let`",
+                    ItemKind::Reward { .. } => "a reward",
+                    _ => continue,
+                };
+                diagnostics.push(
+                    Diagnostic::error(
+                        "not-allowed-in-domain",
+                        item.span,
+                        format!("a domain file declares primitives and signals; {what} is not allowed here"),
+                    )
+                    .with_help("move formulas into a reward file that says `use` this domain"),
+                );
+            }
+        }
+        let loaded = Arc::new(LoadedDomain {
+            file,
+            module: parsed.module,
+            diagnostics,
+        });
+        self.domains
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(name.to_string(), loaded.clone());
+        Ok(loaded)
+    }
+
+    /// Compiles one file: parse, resolve against its domains, check.
+    pub fn compile(&self, file: &SourceFile) -> Compiled {
+        let mut files = vec![file.clone()];
+        let parsed = syntax::parse(&file.text, &self.options.limits);
+        let mut diags = parsed.diagnostics;
+        let Some(module) = parsed.module else {
+            return Compiled {
+                files,
+                module: None,
+                program: None,
+                report: None,
+                diagnostics: diags,
+            };
+        };
+        // Domains: `--domain`, then each `use`, once each.
+        let mut uses: Vec<(String, Option<syntax::Span>)> = Vec::new();
+        if let Some(d) = &self.options.domain {
+            uses.push((d.clone(), None));
+        }
+        for item in &module.items {
+            if let ItemKind::Use(n) = &item.kind {
+                if !uses.iter().any(|(u, _)| *u == n.text) {
+                    uses.push((n.text.clone(), Some(n.span)));
+                }
+            }
+        }
+        let mut scope = resolve::Scope::default();
+        for (name, span) in &uses {
+            match self.load_domain(name) {
+                Ok(d) => {
+                    let idx = files.len();
+                    files.push(d.file.clone());
+                    diags.extend(d.diagnostics.iter().cloned().map(|x| x.in_file(idx)));
+                    if let Some(m) = &d.module {
+                        scope.declare(m, idx, Some(name), &mut diags);
+                    }
+                }
+                Err(e) => diags.push(self.domain_error(name, *span, e)),
+            }
+        }
+        scope.declare(&module, 0, None, &mut diags);
+        let mut program = None;
+        let mut report = None;
+        if !diags.iter().any(Diagnostic::is_error) {
+            program = resolve::lower(&module, &scope, &mut diags);
+            if let (Some(p), false) = (&program, self.options.skip_check) {
+                let r = check::check(p, &self.options.check);
+                diags.extend(r.diagnostics.iter().cloned());
+                report = Some(r);
+            }
+        }
+        let mut diagnostics = self.options.lints.apply(diags);
+        diagnostics.sort_by_key(|d| (d.file, d.span.start, d.span.end));
+        if diagnostics.iter().any(Diagnostic::is_error) {
+            program = None;
+        }
+        Compiled {
+            files,
+            module: Some(module),
+            program,
+            report,
+            diagnostics,
+        }
+    }
+
+    fn domain_error(
+        &self,
+        name: &str,
+        span: Option<syntax::Span>,
+        e: domain::FindError,
+    ) -> Diagnostic {
+        let at = span.unwrap_or_default();
+        match e {
+            domain::FindError::NotFound => {
+                let avail = domain::available(&self.options.stdlib_dirs);
+                let refs: Vec<&str> = avail.iter().map(String::as_str).collect();
+                let mut d = Diagnostic::error(
+                    "unknown-domain",
+                    at,
+                    match span {
+                        Some(_) => format!("no domain named `{name}`"),
+                        None => format!("no domain named `{name}` (from --domain)"),
+                    },
+                )
+                .with_label("not found");
+                d = match resolve::did_you_mean(name, &refs) {
+                    Some(best) => d.with_help(format!("did you mean `{best}`?")),
+                    None => d.with_help(format!(
+                        "known domains: {}; add a directory with --stdlib DIR holding `{name}.drl`",
+                        avail.join(", ")
+                    )),
+                };
+                d
+            }
+            domain::FindError::Unreadable(path, why) => Diagnostic::error(
+                "unknown-domain",
+                at,
+                format!("cannot read domain file {}: {why}", path.display()),
+            ),
+        }
+    }
+}
+
+/// Compiles one file with fresh options (see [`Compiler`] to compile many).
+pub fn compile(file: &SourceFile, options: &Options) -> Compiled {
+    Compiler::new(options.clone()).compile(file)
+}
