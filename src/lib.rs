@@ -24,6 +24,7 @@ pub mod check;
 pub mod diag;
 pub mod domain;
 pub mod format;
+pub mod generate;
 pub mod interp;
 pub mod jit;
 pub mod program;

@@ -2,9 +2,11 @@
 //! keep hostile input from exhausting the stack or the memory.
 
 pub mod ast;
+mod dump;
 mod parser;
 mod span;
 pub mod token;
 
+pub use dump::{sexpr, sexpr_with_spans};
 pub use parser::{Limits, ParseOutput, parse};
 pub use span::{LineIndex, Span};
