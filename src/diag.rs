@@ -127,10 +127,10 @@ impl Diagnostic {
             Severity::Error => Color::Red,
             _ => Color::Yellow,
         };
-        let mut label = AriadneLabel::new((id.clone(), span.range())).with_color(primary_color);
-        if let Some(msg) = &self.label {
-            label = label.with_message(msg);
-        }
+        // ariadne draws no caret for a label without a message.
+        let label = AriadneLabel::new((id.clone(), span.range()))
+            .with_color(primary_color)
+            .with_message(self.label.as_deref().unwrap_or("here"));
         let mut report = Report::build(kind, (id.clone(), span.range()))
             .with_config(
                 Config::default()

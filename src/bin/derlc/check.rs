@@ -1,13 +1,114 @@
-//! `derlc check`.
+//! `derlc check`: syntax, names, ranges and lints of reward files.
+
+use std::path::PathBuf;
+
+use derl::diag::JsonDiagnostic;
+use derl::syntax::LineIndex;
+use serde::Serialize;
+
+use crate::common::{CompileFlags, print_diagnostics, read_source};
+
+/// Output formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// rustc-style reports on stderr and one summary line per file on stdout.
+    Human,
+    /// One JSON object per file per line on stdout.
+    Json,
+}
 
 /// Arguments of `derlc check`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input files.
-    pub files: Vec<std::path::PathBuf>,
+    #[command(flatten)]
+    flags: CompileFlags,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Human)]
+    format: Format,
+    /// Files to check.
+    #[arg(required = true, value_name = "FILE")]
+    files: Vec<PathBuf>,
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(_args: &Args) -> i32 {
-    2
+#[derive(Serialize)]
+struct JsonReport<'a> {
+    file: &'a str,
+    ok: bool,
+    range: Option<[f64; 2]>,
+    diagnostics: Vec<JsonDiagnostic>,
+}
+
+/// Checks every file; 0 when none has an error, 1 when one has, 2 on I/O errors.
+pub fn run(args: &Args) -> i32 {
+    let compiler = derl::Compiler::new(args.flags.options());
+    let mut io_error = false;
+    let mut any_error = false;
+    for path in &args.files {
+        let src = match read_source(path) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                io_error = true;
+                continue;
+            }
+        };
+        let c = compiler.compile(&src);
+        any_error |= c.has_errors();
+        match args.format {
+            Format::Human => {
+                print_diagnostics(&c);
+                let errors = c.diagnostics.iter().filter(|d| d.is_error()).count();
+                let warnings = c.diagnostics.len() - errors;
+                let mut line = format!("{}: ", src.name);
+                if errors > 0 {
+                    line += &format!("{errors} error{}", plural(errors));
+                } else {
+                    line += "ok";
+                    match (&c.program, c.range()) {
+                        (Some(_), Some((lo, hi))) => line += &format!(", reward in [{lo}, {hi}]"),
+                        (Some(_), None) => {}
+                        (None, _) => line += " (domain: declarations only)",
+                    }
+                }
+                if warnings > 0 {
+                    line += &format!(", {warnings} warning{}", plural(warnings));
+                }
+                println!("{line}");
+            }
+            Format::Json => {
+                let diagnostics = c
+                    .diagnostics
+                    .iter()
+                    .map(|d| {
+                        let f = &c.files[d.file.min(c.files.len() - 1)];
+                        d.to_json(&f.text, &LineIndex::new(&f.text))
+                    })
+                    .collect();
+                let report = JsonReport {
+                    file: &src.name,
+                    ok: !c.has_errors(),
+                    range: c.range().map(|(lo, hi)| [lo, hi]),
+                    diagnostics,
+                };
+                match serde_json::to_string(&report) {
+                    Ok(s) => println!("{s}"),
+                    Err(e) => {
+                        eprintln!("error: cannot write JSON: {e}");
+                        io_error = true;
+                    }
+                }
+            }
+        }
+    }
+    if io_error {
+        2
+    } else if any_error {
+        1
+    } else {
+        0
+    }
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
 }

@@ -1,13 +1,239 @@
-//! `derlc eval`.
+//! `derlc eval`: a reward over trajectories given as JSON lines.
+//!
+//! Each input line is an object: primitive names map to numbers, signal names
+//! to arrays of numbers (one per step, the same length for every signal).
+//! Names the formula does not read may be left out. Every line is validated
+//! before anything is printed, so output line N always belongs to input line N.
+
+use std::path::{Path, PathBuf};
+
+use derl::{BatchBuf, Program};
+use serde_json::{Map, Value};
+
+use crate::common::{CompileFlags, compile_path};
+
+/// Which engine scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Engine {
+    /// The Cranelift JIT.
+    Jit,
+    /// The reference interpreter.
+    Interp,
+}
 
 /// Arguments of `derlc eval`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input files.
-    pub files: Vec<std::path::PathBuf>,
+    #[command(flatten)]
+    flags: CompileFlags,
+    /// Engine that scores the trajectories.
+    #[arg(long, value_enum, default_value_t = Engine::Jit)]
+    engine: Engine,
+    /// Trajectories, one JSON object per line.
+    #[arg(long, value_name = "DATA.jsonl")]
+    input: PathBuf,
+    /// The reward file.
+    #[arg(value_name = "FILE")]
+    file: PathBuf,
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(_args: &Args) -> i32 {
-    2
+/// Evaluates; 1 on formula errors or bad data, 2 on I/O errors.
+pub fn run(args: &Args) -> i32 {
+    let compiled = match compile_path(&args.file, &args.flags.options()) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let Some(program) = compiled.program else {
+        eprintln!("error: {} declares a domain but has no `reward` to evaluate", args.file.display());
+        return 1;
+    };
+    let text = match std::fs::read_to_string(&args.input) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {}: {e}", args.input.display());
+            return 2;
+        }
+    };
+    let batch = match read_batch(&program, &args.input, &text) {
+        Ok(b) => b,
+        Err(errors) => {
+            for e in errors.iter().take(20) {
+                eprintln!("error: {e}");
+            }
+            if errors.len() > 20 {
+                eprintln!("error: ... and {} more bad lines", errors.len() - 20);
+            }
+            return 1;
+        }
+    };
+    let mut out = vec![0.0; batch.len()];
+    let view = match batch.view() {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 1;
+        }
+    };
+    let scored = match args.engine {
+        Engine::Interp => derl::interp::score(&program, &view, &mut out).map_err(|e| e.to_string()),
+        Engine::Jit => score_jit(&program, &view, &mut out),
+    };
+    if let Err(e) = scored {
+        eprintln!("error: {}: {e}", args.input.display());
+        return 1;
+    }
+    let mut stdout = String::with_capacity(out.len() * 24);
+    for r in out {
+        stdout.push_str("{\"reward\":");
+        stdout.push_str(&serde_json::to_string(&r).unwrap_or_else(|_| "null".into()));
+        stdout.push_str("}\n");
+    }
+    print!("{stdout}");
+    0
+}
+
+fn score_jit(program: &Program, view: &derl::BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
+    // The JIT lands with issue C; until then the interpreter is the engine.
+    derl::interp::score(program, view, out).map_err(|e| e.to_string())
+}
+
+/// Parses and validates every line; all errors, each naming line and field.
+fn read_batch(program: &Program, path: &Path, text: &str) -> Result<BatchBuf, Vec<String>> {
+    let mut batch = BatchBuf::with_columns(program.primitives().len(), program.signals().len());
+    let mut errors = Vec::new();
+    let used_prims = used_columns(program);
+    let mut prims = vec![0.0; program.primitives().len()];
+    let mut sigs: Vec<Vec<f64>> = vec![Vec::new(); program.signals().len()];
+    for (i, line) in text.lines().enumerate() {
+        let at = format!("{}:{}", path.display(), i + 1);
+        if line.trim().is_empty() {
+            continue;
+        }
+        let obj: Map<String, Value> = match serde_json::from_str(line) {
+            Ok(o) => o,
+            Err(e) => {
+                errors.push(format!("{at}: not a JSON object: {e}"));
+                continue;
+            }
+        };
+        match read_line(program, &used_prims, &obj, &mut prims, &mut sigs) {
+            Ok(()) => {
+                let refs: Vec<&[f64]> = sigs.iter().map(Vec::as_slice).collect();
+                batch.push(&prims, &refs);
+            }
+            Err(e) => errors.push(format!("{at}: {e}")),
+        }
+    }
+    if errors.is_empty() { Ok(batch) } else { Err(errors) }
+}
+
+/// Which primitive and signal columns the formula reads.
+fn used_columns(program: &Program) -> (Vec<bool>, Vec<bool>) {
+    use derl::program::Op;
+    let mut p = vec![false; program.primitives().len()];
+    let mut s = vec![false; program.signals().len()];
+    for n in program.nodes() {
+        match n.op {
+            Op::Primitive(i) => p[i as usize] = true,
+            Op::Reduce { signal, .. } => s[signal as usize] = true,
+            _ => {}
+        }
+    }
+    (p, s)
+}
+
+fn read_line(
+    program: &Program,
+    (used_p, used_s): &(Vec<bool>, Vec<bool>),
+    obj: &Map<String, Value>,
+    prims: &mut [f64],
+    sigs: &mut [Vec<f64>],
+) -> Result<(), String> {
+    for key in obj.keys() {
+        if program.primitive_index(key).is_none() && program.signal_index(key).is_none() {
+            let names: Vec<&str> = program
+                .primitives()
+                .iter()
+                .map(|p| p.name.as_str())
+                .chain(program.signals().iter().map(|s| s.name.as_str()))
+                .collect();
+            let hint = derl::resolve::did_you_mean(key, &names)
+                .map(|n| format!(" (did you mean `{n}`?)"))
+                .unwrap_or_default();
+            return Err(format!("field `{key}`: not a primitive or signal of this domain{hint}"));
+        }
+    }
+    for (i, p) in program.primitives().iter().enumerate() {
+        prims[i] = match obj.get(&p.name) {
+            None if used_p[i] => return Err(format!("field `{}`: missing (the reward reads this primitive)", p.name)),
+            None => p.range.lo,
+            Some(v) => {
+                let x = v
+                    .as_f64()
+                    .ok_or_else(|| format!("field `{}`: expected a number, found {}", p.name, kind(v)))?;
+                in_range(&p.name, x, p.range, None)?;
+                x
+            }
+        };
+    }
+    let mut steps: Option<(usize, &str)> = None;
+    for (i, s) in program.signals().iter().enumerate() {
+        sigs[i].clear();
+        match obj.get(&s.name) {
+            None if used_s[i] => return Err(format!("field `{}`: missing (the reward reads this signal)", s.name)),
+            None => {}
+            Some(Value::Array(xs)) => {
+                if let Some((n, other)) = steps {
+                    if n != xs.len() {
+                        return Err(format!(
+                            "field `{}`: has {} steps but `{other}` has {n}; every signal needs one value per step",
+                            s.name,
+                            xs.len()
+                        ));
+                    }
+                }
+                steps = Some((xs.len(), &s.name));
+                for (t, v) in xs.iter().enumerate() {
+                    let x = v.as_f64().ok_or_else(|| {
+                        format!("field `{}`: step {t}: expected a number, found {}", s.name, kind(v))
+                    })?;
+                    in_range(&s.name, x, s.range, Some(t))?;
+                    sigs[i].push(x);
+                }
+            }
+            Some(v) => return Err(format!("field `{}`: expected an array of numbers (one per step), found {}", s.name, kind(v))),
+        }
+    }
+    let n = steps.map_or(0, |(n, _)| n);
+    if let Some(h) = program.horizon() {
+        if n > h as usize {
+            return Err(format!("trajectory has {n} steps; the domain's horizon is {h}"));
+        }
+    }
+    // Signals the reward does not read get their lower bound at every step.
+    for (i, s) in program.signals().iter().enumerate() {
+        if !obj.contains_key(&s.name) {
+            sigs[i].resize(n, s.range.lo);
+        }
+    }
+    Ok(())
+}
+
+fn in_range(name: &str, x: f64, r: derl::program::ValueRange, step: Option<usize>) -> Result<(), String> {
+    if r.contains(x) {
+        return Ok(());
+    }
+    let at = step.map(|t| format!(" step {t}:")).unwrap_or_default();
+    Err(format!("field `{name}`:{at} {x} is outside the declared range [{}, {}]", r.lo, r.hi))
+}
+
+fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
 }

@@ -1,13 +1,115 @@
-//! `derlc fmt`.
+//! `derlc fmt`: canonical formatting, in place or `--check`.
+
+use std::io::{Read as _, Write as _};
+use std::path::{Path, PathBuf};
+
+use derl::SourceFile;
+use derl::syntax::{Limits, parse, sexpr};
+
+use crate::common::read_source;
 
 /// Arguments of `derlc fmt`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input files.
-    pub files: Vec<std::path::PathBuf>,
+    /// Change nothing; exit 1 when a file is not formatted.
+    #[arg(long)]
+    check: bool,
+    /// Files to format (`-`: standard input to standard output).
+    #[arg(required = true, value_name = "FILE")]
+    files: Vec<PathBuf>,
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(_args: &Args) -> i32 {
-    2
+enum Outcome {
+    Unchanged,
+    Changed,
+}
+
+/// Formats every file; 1 when a file has a syntax error (or needs formatting
+/// under `--check`), 2 on I/O errors.
+pub fn run(args: &Args) -> i32 {
+    let mut code = 0;
+    for path in &args.files {
+        let r = if path == Path::new("-") { stdin(args.check) } else { file(path, args.check) };
+        match r {
+            Ok(Outcome::Unchanged) => {}
+            Ok(Outcome::Changed) if args.check => {
+                eprintln!("{}: not formatted (run `derlc fmt {}`)", path.display(), path.display());
+                code = code.max(1);
+            }
+            Ok(Outcome::Changed) => eprintln!("formatted {}", path.display()),
+            Err(c) => code = code.max(c),
+        }
+    }
+    code
+}
+
+/// The formatted text, or the exit code after printing why there is none.
+fn format_source(src: &SourceFile) -> Result<String, i32> {
+    let parsed = parse(&src.text, &Limits::default());
+    let Some(module) = parsed.module else {
+        for d in &parsed.diagnostics {
+            eprint!("{}", d.render(&src.name, &src.text, crate::common::color()));
+        }
+        return Err(1);
+    };
+    let out = derl::format::format_module(&module);
+    // Never write a file whose tree the formatter changed.
+    let again = parse(&out, &Limits::default()).module;
+    if again.as_ref().map(sexpr) != Some(sexpr(&module)) {
+        eprintln!("error: {}: the formatter would change the formula; file left untouched (please report this bug)", src.name);
+        return Err(2);
+    }
+    Ok(out)
+}
+
+fn file(path: &Path, check: bool) -> Result<Outcome, i32> {
+    let src = read_source(path).map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    let out = format_source(&src)?;
+    if out == src.text {
+        return Ok(Outcome::Unchanged);
+    }
+    if !check {
+        write_atomically(path, &out).map_err(|e| {
+            eprintln!("error: {}: cannot write: {e}", path.display());
+            2
+        })?;
+    }
+    Ok(Outcome::Changed)
+}
+
+fn stdin(check: bool) -> Result<Outcome, i32> {
+    let mut text = String::new();
+    std::io::stdin().read_to_string(&mut text).map_err(|e| {
+        eprintln!("error: <stdin>: {e}");
+        2
+    })?;
+    let out = format_source(&SourceFile::new("<stdin>", text.clone()))?;
+    if !check {
+        print!("{out}");
+    }
+    Ok(if out == text { Outcome::Unchanged } else { Outcome::Changed })
+}
+
+/// Writes through a temporary file in the same directory and renames it over
+/// the original, so a crash leaves either the old or the new file, never half.
+fn write_atomically(path: &Path, text: &str) -> std::io::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.derlc-fmt.{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(text.as_bytes())?;
+        f.sync_all()?;
+        if let Ok(meta) = std::fs::metadata(path) {
+            std::fs::set_permissions(&tmp, meta.permissions())?;
+        }
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
