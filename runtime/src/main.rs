@@ -1,5 +1,233 @@
-//! The `derl` binary: training and bi-level runs (see the runtime issue).
-fn main() {
-    eprintln!("derl: the runtime is not built yet");
-    std::process::exit(2);
+//! The `derl` binary: train a household policy under a reward file, evaluate a
+//! trained policy, or look at generated tasks.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+
+use derl_runtime::config::TrainConfig;
+use derl_runtime::household::{self, Episode, MAX_HORIZON, Split, oracle};
+use derl_runtime::policy::Policy;
+use derl_runtime::reward::Reward;
+use derl_runtime::rollout::{self, Sampling};
+use derl_runtime::train::{self, TrainError, TrainOptions};
+
+#[derive(Parser)]
+#[command(
+    name = "derl",
+    version,
+    about = "DERL runtime: train and evaluate policies under reward formulas"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train a policy with GRPO under a reward file and evaluate it on L0, L1, L2.
+    Train {
+        /// Environment (only `household`).
+        #[arg(long, default_value = "household")]
+        env: String,
+        /// Reward file (`.drl`), e.g. examples/household/progress.drl.
+        #[arg(long)]
+        reward: PathBuf,
+        /// Run config (TOML); every key is optional.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Seed (overrides the config's `seed`).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Start from this trained policy (a run or policy directory).
+        #[arg(long)]
+        init: Option<PathBuf>,
+        /// Run directory to create.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace the run directory if it already exists.
+        #[arg(long)]
+        force: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Evaluate a trained policy on one split.
+    Eval {
+        /// A run directory or its `policy/` directory.
+        #[arg(long)]
+        policy: PathBuf,
+        /// L0, L1, L2, validation or train.
+        #[arg(long)]
+        split: Split,
+        /// Number of tasks.
+        #[arg(long, default_value_t = 200)]
+        tasks: usize,
+        /// Take the most likely action instead of sampling.
+        #[arg(long)]
+        greedy: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a generated task and the scripted oracle's solution.
+    Task {
+        /// The split.
+        #[arg(long, default_value = "train")]
+        split: Split,
+        /// Task index within the split.
+        #[arg(long, default_value_t = 0)]
+        index: u64,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Train {
+            env,
+            reward,
+            config,
+            seed,
+            init,
+            out,
+            force,
+            quiet,
+        } => {
+            if env != household::DOMAIN {
+                bail!("unknown environment `{env}`; the only environment is `household`");
+            }
+            let mut cfg = match &config {
+                Some(p) => TrainConfig::load(p)?,
+                None => TrainConfig::default(),
+            };
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            let (reward, warnings) = Reward::load(&reward)?;
+            for w in warnings {
+                eprintln!("{w}");
+            }
+            if out.exists() {
+                let non_empty = std::fs::read_dir(&out)
+                    .with_context(|| format!("reading {}", out.display()))?
+                    .next()
+                    .is_some();
+                if non_empty && !force {
+                    bail!(
+                        "run directory {} already exists; choose another --out or pass --force to replace it",
+                        out.display()
+                    );
+                }
+                if non_empty {
+                    std::fs::remove_dir_all(&out)
+                        .with_context(|| format!("removing {}", out.display()))?;
+                }
+            }
+            let opts = TrainOptions {
+                out: Some(out.clone()),
+                init,
+                progress: !quiet,
+                evaluate_tests: true,
+                ..TrainOptions::default()
+            };
+            let result = match train::train(&cfg, &reward, &opts) {
+                Ok(r) => r,
+                Err(e @ TrainError::NonFinite { .. }) => {
+                    bail!(
+                        "{e}\n  help: the reward or the learning rate produced a non-finite value; check the formula with `derlc check`"
+                    )
+                }
+                Err(e) => return Err(e.into()),
+            };
+            let s = &result.summary;
+            println!(
+                "{}: seed {} validation {:.3}  {}  ({:.1} s, {:.0} env steps/s, scoring {:.2}% of the loop)",
+                s.reward,
+                s.seed,
+                s.validation.success,
+                s.tests
+                    .iter()
+                    .map(|t| format!("{} {:.3}", t.split, t.success))
+                    .collect::<Vec<_>>()
+                    .join("  "),
+                s.timings.total_s,
+                s.env_steps_per_s,
+                100.0 * s.scoring_share
+            );
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Eval {
+            policy,
+            split,
+            tasks,
+            greedy,
+            json,
+        } => {
+            if tasks == 0 {
+                bail!("--tasks must be at least 1");
+            }
+            tch::set_num_threads(1);
+            let p = Policy::load(&policy)?;
+            let score = rollout::evaluate(
+                &p,
+                split,
+                tasks,
+                MAX_HORIZON,
+                Sampling {
+                    temperature: 1.0,
+                    greedy,
+                },
+            )?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&score)?);
+            } else {
+                println!(
+                    "{split}: success {:.3} over {} tasks (progress {:.3})",
+                    score.success, score.episodes, score.progress
+                );
+                for (t, s) in &score.by_task {
+                    println!("  {t:<20} {s:.3}");
+                }
+            }
+            Ok(())
+        }
+        Command::Task { split, index } => {
+            let task = household::generate(split, index);
+            let mut ep = Episode::new(&task, MAX_HORIZON);
+            println!("{split} task {index}: {}", task.goal.text());
+            let names: Vec<String> = task
+                .world
+                .receptacles
+                .iter()
+                .map(|r| household::world::RecName(r).to_string())
+                .collect();
+            println!("you see: {}", names.join(", "));
+            while !ep.done() {
+                let a = oracle::act(&ep);
+                let text = ep.world.action_text(a);
+                let s = ep.step(a);
+                println!(
+                    "{:>3}. {text}{}",
+                    ep.steps(),
+                    if s.subgoal > 0.0 { "   [subgoal]" } else { "" }
+                );
+            }
+            println!("success: {}", ep.success());
+            Ok(())
+        }
+    }
 }

@@ -1,0 +1,175 @@
+//! Rewards: a checked reward program behind one small [`Scorer`] trait, so the
+//! engine that scores a batch (the reference interpreter today, the Cranelift
+//! JIT tomorrow) is chosen in one place: [`Reward::from_program`].
+
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::{Result, bail};
+use derl::batch::BatchView;
+
+use crate::trajectory::{ColumnMap, Trajectories};
+
+/// Scores a batch of trajectories into one reward per trajectory.
+pub trait Scorer: Send + Sync {
+    /// Primitive names the scorer reads, in the column order it expects.
+    fn primitives(&self) -> Vec<String>;
+    /// Signal names the scorer reads, in the column order it expects.
+    fn signals(&self) -> Vec<String>;
+    /// Writes `batch.len()` rewards into `out`.
+    fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), String>;
+}
+
+/// The reference interpreter over a checked program.
+struct Interpreted(derl::Program);
+
+impl Scorer for Interpreted {
+    fn primitives(&self) -> Vec<String> {
+        self.0.primitives().iter().map(|p| p.name.clone()).collect()
+    }
+    fn signals(&self) -> Vec<String> {
+        self.0.signals().iter().map(|s| s.name.clone()).collect()
+    }
+    fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
+        derl::interp::score(&self.0, batch, out).map_err(|e| e.to_string())
+    }
+}
+
+/// A Rust closure as a scorer (tests and benchmarks).
+pub struct FnScorer<F> {
+    primitives: Vec<String>,
+    signals: Vec<String>,
+    f: F,
+}
+
+impl<F> FnScorer<F>
+where
+    F: Fn(&BatchView<'_>, usize) -> f64 + Send + Sync,
+{
+    /// A scorer reading the named columns; `f(batch, i)` is trajectory `i`'s reward.
+    pub fn new(primitives: &[&str], signals: &[&str], f: F) -> FnScorer<F> {
+        FnScorer {
+            primitives: primitives.iter().map(|s| s.to_string()).collect(),
+            signals: signals.iter().map(|s| s.to_string()).collect(),
+            f,
+        }
+    }
+}
+
+impl<F> Scorer for FnScorer<F>
+where
+    F: Fn(&BatchView<'_>, usize) -> f64 + Send + Sync,
+{
+    fn primitives(&self) -> Vec<String> {
+        self.primitives.clone()
+    }
+    fn signals(&self) -> Vec<String> {
+        self.signals.clone()
+    }
+    fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = (self.f)(batch, i);
+        }
+        Ok(())
+    }
+}
+
+/// A reward ready to score household trajectories.
+#[derive(Clone)]
+pub struct Reward {
+    /// Where it came from (a path, or a name for built-in scorers).
+    pub name: String,
+    /// Its source text, when it has one.
+    pub source: Option<String>,
+    scorer: Arc<dyn Scorer>,
+}
+
+impl std::fmt::Debug for Reward {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Reward")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Reward {
+    /// Wraps any scorer.
+    pub fn new(name: impl Into<String>, scorer: Arc<dyn Scorer>) -> Reward {
+        Reward {
+            name: name.into(),
+            source: None,
+            scorer,
+        }
+    }
+
+    /// A reward from a checked program. THE place that picks the scoring engine.
+    pub fn from_program(name: impl Into<String>, program: derl::Program) -> Reward {
+        Reward::new(name, Arc::new(Interpreted(program)))
+    }
+
+    /// Compiles `text` (named `name` in diagnostics) against the household
+    /// domain. Warnings are returned rendered; errors fail with the rendered
+    /// diagnostics.
+    pub fn compile(name: &str, text: &str) -> Result<(Reward, Vec<String>)> {
+        let file = derl::SourceFile::new(name, text);
+        let options = derl::Options {
+            domain: Some(crate::household::DOMAIN.into()),
+            ..derl::Options::default()
+        };
+        let compiled = derl::compile(&file, &options);
+        let rendered: Vec<String> = compiled
+            .diagnostics
+            .iter()
+            .map(|d| {
+                let f = compiled.files.get(d.file).unwrap_or(&compiled.files[0]);
+                d.render(&f.name, &f.text, false)
+            })
+            .collect();
+        match compiled.program {
+            Some(p) if !compiled.has_errors() => {
+                let mut r = Reward::from_program(name, p);
+                r.source = Some(text.to_string());
+                Ok((r, rendered))
+            }
+            _ => {
+                let mut msg = format!("{name}: the reward does not compile");
+                for d in &rendered {
+                    msg.push('\n');
+                    msg.push_str(d);
+                }
+                if rendered.is_empty() {
+                    msg.push_str(" (it has no `reward` item)");
+                }
+                bail!(msg)
+            }
+        }
+    }
+
+    /// Reads and compiles a reward file.
+    pub fn load(path: &Path) -> Result<(Reward, Vec<String>)> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            anyhow::anyhow!(
+                "cannot read reward file {}: {e}\n  help: pass a `.drl` file, e.g. examples/household/progress.drl",
+                path.display()
+            )
+        })?;
+        Reward::compile(&path.display().to_string(), &text)
+    }
+
+    /// The scorer's columns in `batch`; errors name a column the env lacks.
+    pub fn columns(&self, batch: &Trajectories) -> Result<ColumnMap> {
+        batch
+            .column_map(&self.scorer.primitives(), &self.scorer.signals())
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.name))
+    }
+
+    /// Scores every trajectory of `batch` in one call.
+    pub fn score(&self, batch: &Trajectories, map: &ColumnMap, out: &mut Vec<f64>) -> Result<()> {
+        out.clear();
+        out.resize(batch.len(), 0.0);
+        let view = batch.view(map)?;
+        self.scorer
+            .score(&view, out)
+            .map_err(|e| anyhow::anyhow!("{}: scoring failed: {e}", self.name))
+    }
+}

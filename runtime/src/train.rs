@@ -1,0 +1,449 @@
+//! One inner run: GRPO training of a household policy under one reward, then
+//! evaluation. [`train`] is what `derl train` calls and what the bi-level loop
+//! calls once per candidate formula (possibly from several threads at once:
+//! nothing here touches process-global state except libtorch's thread count).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::config::TrainConfig;
+use crate::grpo::{self, Learner, UpdateError};
+use crate::household::{self, Split, features};
+use crate::policy::{Policy, PolicySpec};
+use crate::reward::Reward;
+use crate::rollout::{self, Sampling, SplitScore};
+
+/// How a caller drives one run (things that are not part of the config).
+#[derive(Debug, Clone, Default)]
+pub struct TrainOptions {
+    /// Run directory to write (config, metrics, checkpoint, summary); `None`
+    /// keeps everything in memory.
+    pub out: Option<PathBuf>,
+    /// Start from this policy (a directory written by [`Policy::save`] or a run
+    /// directory) instead of a fresh one; it is also the KL reference.
+    pub init: Option<PathBuf>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// Stop with [`TrainError::TimedOut`] at this instant (in addition to the
+    /// config's `wall_time_limit_s`).
+    pub deadline: Option<Instant>,
+    /// Stop with [`TrainError::Cancelled`] once this becomes true.
+    pub cancel: Option<Arc<AtomicBool>>,
+    /// Evaluate L0, L1 and L2 at the end (validation is always evaluated).
+    pub evaluate_tests: bool,
+}
+
+/// Why a run ended without a result.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A reward or the loss was NaN or infinite.
+    #[error("iteration {iteration}: {what}")]
+    NonFinite {
+        /// 1-based training iteration.
+        iteration: usize,
+        /// What was not finite.
+        what: String,
+    },
+    /// The wall-time cap was reached.
+    #[error("iteration {iteration}: wall-time limit of {limit_s:.1} s reached")]
+    TimedOut {
+        /// Iteration in progress.
+        iteration: usize,
+        /// The cap.
+        limit_s: f64,
+    },
+    /// The caller cancelled the run.
+    #[error("iteration {iteration}: cancelled")]
+    Cancelled {
+        /// Iteration in progress.
+        iteration: usize,
+    },
+    /// Anything else (I/O, libtorch, a bad reward file).
+    #[error(transparent)]
+    Failed(#[from] anyhow::Error),
+}
+
+/// One line of `metrics.jsonl`.
+#[derive(Debug, Clone, Serialize)]
+pub struct IterationMetrics {
+    /// 1-based iteration.
+    pub iteration: usize,
+    /// Mean reward of the batch.
+    pub reward_mean: f64,
+    /// Standard deviation of the batch's rewards.
+    pub reward_std: f64,
+    /// Batch mean of each primitive (and of each signal's per-trajectory mean).
+    pub primitives: BTreeMap<String, f64>,
+    /// Share of the batch's trajectories that succeeded.
+    pub success_rate: f64,
+    /// Mean `low_var_kl` to the reference policy.
+    pub kl: f64,
+    /// Share of steps whose ratio was clipped.
+    pub clip_fraction: f64,
+    /// Mean entropy of the action distributions.
+    pub entropy: f64,
+    /// The GRPO loss (last epoch).
+    pub loss: f64,
+    /// Share of groups whose rewards were all equal (no learning signal).
+    pub zero_std_groups: f64,
+    /// Environment steps this iteration.
+    pub env_steps: usize,
+    /// Wall seconds of this iteration.
+    pub seconds: f64,
+    /// Validation success, when evaluated at this iteration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_success: Option<f64>,
+}
+
+/// Where the time went.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Timings {
+    /// Whole run, evaluation included.
+    pub total_s: f64,
+    /// Playing episodes for training.
+    pub rollout_s: f64,
+    /// Scoring trajectories with the reward.
+    pub score_s: f64,
+    /// GRPO updates.
+    pub update_s: f64,
+    /// Evaluation.
+    pub eval_s: f64,
+    /// Training environment steps.
+    pub env_steps: u64,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The reward file.
+    pub reward: String,
+    /// The run seed.
+    pub seed: u64,
+    /// Iterations completed.
+    pub iterations: usize,
+    /// Validation success (the score the outer loop optimises).
+    pub validation: SplitScore,
+    /// L0, L1, L2 (when evaluated).
+    pub tests: Vec<SplitScore>,
+    /// Time accounting.
+    pub timings: Timings,
+    /// Training env steps per wall second of rollout.
+    pub env_steps_per_s: f64,
+    /// Share of the training loop's time spent scoring.
+    pub scoring_share: f64,
+}
+
+/// What a finished run returns.
+#[derive(Debug)]
+pub struct TrainResult {
+    /// The trained policy.
+    pub policy: Policy,
+    /// Per-iteration metrics.
+    pub metrics: Vec<IterationMetrics>,
+    /// The summary (also written to `summary.json`).
+    pub summary: Summary,
+}
+
+/// Files of a run directory.
+pub mod files {
+    /// The resolved config.
+    pub const CONFIG: &str = "config.toml";
+    /// A copy of the reward source.
+    pub const REWARD: &str = "reward.drl";
+    /// One JSON object per iteration.
+    pub const METRICS: &str = "metrics.jsonl";
+    /// The final policy checkpoint (a directory).
+    pub const POLICY: &str = "policy";
+    /// Final evaluation.
+    pub const SUMMARY: &str = "summary.json";
+}
+
+/// Derives independent seeds for the run's random streams.
+fn stream_seed(seed: u64, stream: u64) -> u64 {
+    household::task::splitmix(seed ^ household::task::splitmix(stream))
+}
+
+/// Trains under `reward` with `cfg`; see [`TrainOptions`].
+pub fn train(
+    cfg: &TrainConfig,
+    reward: &Reward,
+    opts: &TrainOptions,
+) -> Result<TrainResult, TrainError> {
+    cfg.validate().map_err(|e| anyhow!("invalid config: {e}"))?;
+    // One intra-op thread per run: parallel inner runs each get a core.
+    tch::set_num_threads(1);
+    let start = Instant::now();
+    let deadline = {
+        let own = (cfg.wall_time_limit_s > 0.0)
+            .then(|| start + Duration::from_secs_f64(cfg.wall_time_limit_s));
+        match (own, opts.deadline) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    };
+    let limit_s = deadline.map_or(0.0, |d| d.saturating_duration_since(start).as_secs_f64());
+    let check_time = |iteration: usize| -> Result<(), TrainError> {
+        if opts
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed))
+        {
+            return Err(TrainError::Cancelled { iteration });
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(TrainError::TimedOut { iteration, limit_s });
+        }
+        Ok(())
+    };
+
+    let policy = match &opts.init {
+        Some(dir) => Policy::load(dir)?,
+        None => Policy::new(
+            PolicySpec {
+                features: features::FEATURES,
+                hidden: cfg.policy.hidden.clone(),
+            },
+            stream_seed(cfg.seed, 1),
+        ),
+    };
+    if policy.spec().features != features::FEATURES {
+        return Err(anyhow!(
+            "the initial policy reads {} features; this environment has {}",
+            policy.spec().features,
+            features::FEATURES
+        )
+        .into());
+    }
+    let g = &cfg.grpo;
+    let mut learner = Learner::new(policy, g)?;
+    let mut task_rng = ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, 2));
+    let mut act_rng = ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, 3));
+    let horizon = cfg.env.horizon;
+    let train_sampling = Sampling {
+        temperature: g.temperature,
+        greedy: false,
+    };
+    let eval_sampling = Sampling {
+        temperature: 1.0,
+        greedy: cfg.eval.greedy,
+    };
+
+    let mut metrics_file = match &opts.out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating run directory {}", dir.display()))?;
+            std::fs::write(dir.join(files::CONFIG), cfg.to_toml())
+                .with_context(|| format!("writing {}", dir.join(files::CONFIG).display()))?;
+            if let Some(src) = &reward.source {
+                std::fs::write(dir.join(files::REWARD), src)
+                    .with_context(|| format!("writing {}", dir.join(files::REWARD).display()))?;
+            }
+            let p = dir.join(files::METRICS);
+            Some(BufWriter::new(
+                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+            ))
+        }
+        None => None,
+    };
+
+    let bar = if opts.progress {
+        let b = ProgressBar::new(g.max_steps as u64);
+        b.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_prefix("train");
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+
+    let mut timings = Timings::default();
+    let mut metrics = Vec::with_capacity(g.max_steps);
+    let mut rewards = Vec::new();
+    let mut columns = None;
+    for iteration in 1..=g.max_steps {
+        check_time(iteration)?;
+        let it_start = Instant::now();
+        let tasks: Vec<household::Task> = (0..g.tasks_per_step)
+            .map(|_| household::generate(Split::Train, task_rng.random()))
+            .collect();
+        let t0 = Instant::now();
+        let batch = rollout::rollout(
+            &learner.policy,
+            &tasks,
+            g.num_generations,
+            horizon,
+            train_sampling,
+            &mut act_rng,
+        )?;
+        timings.rollout_s += t0.elapsed().as_secs_f64();
+        timings.env_steps += batch.steps() as u64;
+
+        let t1 = Instant::now();
+        let map = match &columns {
+            Some(m) => m,
+            None => columns.insert(reward.columns(&batch)?),
+        };
+        reward.score(&batch, map, &mut rewards)?;
+        timings.score_s += t1.elapsed().as_secs_f64();
+        if let Some(k) = rewards.iter().position(|r| !r.is_finite()) {
+            return Err(TrainError::NonFinite {
+                iteration,
+                what: format!(
+                    "the reward of trajectory {k} is {} ({})",
+                    rewards[k], reward.name
+                ),
+            });
+        }
+
+        let adv = grpo::advantages(&rewards, g.num_generations, g.scale_rewards);
+        let t2 = Instant::now();
+        let stats = learner.update(&batch, &adv).map_err(|e| match e {
+            UpdateError::NonFiniteLoss(v) => TrainError::NonFinite {
+                iteration,
+                what: format!("the GRPO loss is {v}"),
+            },
+            UpdateError::Torch(e) => TrainError::Failed(e),
+        })?;
+        timings.update_s += t2.elapsed().as_secs_f64();
+
+        let validation_success =
+            if cfg.eval.every > 0 && iteration % cfg.eval.every == 0 && iteration < g.max_steps {
+                let t3 = Instant::now();
+                let v = rollout::evaluate(
+                    &learner.policy,
+                    Split::Validation,
+                    cfg.eval.validation_tasks,
+                    horizon,
+                    eval_sampling,
+                )?;
+                timings.eval_s += t3.elapsed().as_secs_f64();
+                Some(v.success)
+            } else {
+                None
+            };
+
+        let m = iteration_metrics(
+            iteration,
+            &batch,
+            &rewards,
+            g.num_generations,
+            stats,
+            it_start,
+            validation_success,
+        );
+        bar.set_message(format!(
+            "reward {:.3} success {:.2}",
+            m.reward_mean, m.success_rate
+        ));
+        bar.inc(1);
+        if let Some(f) = &mut metrics_file {
+            serde_json::to_writer(&mut *f, &m).context("writing metrics")?;
+            f.write_all(b"\n").context("writing metrics")?;
+            // Flushed every iteration so a killed run keeps its history.
+            f.flush().context("writing metrics")?;
+        }
+        metrics.push(m);
+    }
+    bar.finish_and_clear();
+
+    check_time(g.max_steps)?;
+    let t3 = Instant::now();
+    let validation = rollout::evaluate(
+        &learner.policy,
+        Split::Validation,
+        cfg.eval.validation_tasks,
+        horizon,
+        eval_sampling,
+    )?;
+    let mut tests = Vec::new();
+    if opts.evaluate_tests {
+        for split in Split::TESTS {
+            tests.push(rollout::evaluate(
+                &learner.policy,
+                split,
+                cfg.eval.test_tasks,
+                horizon,
+                eval_sampling,
+            )?);
+        }
+    }
+    timings.eval_s += t3.elapsed().as_secs_f64();
+    timings.total_s = start.elapsed().as_secs_f64();
+    let loop_s = timings.rollout_s + timings.score_s + timings.update_s;
+    let summary = Summary {
+        reward: reward.name.clone(),
+        seed: cfg.seed,
+        iterations: g.max_steps,
+        validation,
+        tests,
+        timings,
+        env_steps_per_s: timings.env_steps as f64 / timings.rollout_s.max(1e-9),
+        scoring_share: timings.score_s / loop_s.max(1e-9),
+    };
+    if let Some(dir) = &opts.out {
+        learner.policy.save(&dir.join(files::POLICY))?;
+        let p = dir.join(files::SUMMARY);
+        let text = serde_json::to_string_pretty(&summary).context("serialising summary")?;
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(TrainResult {
+        policy: learner.policy,
+        metrics,
+        summary,
+    })
+}
+
+fn iteration_metrics(
+    iteration: usize,
+    batch: &crate::trajectory::Trajectories,
+    rewards: &[f64],
+    group: usize,
+    stats: grpo::UpdateStats,
+    start: Instant,
+    validation_success: Option<f64>,
+) -> IterationMetrics {
+    let n = rewards.len().max(1) as f64;
+    let mean = rewards.iter().sum::<f64>() / n;
+    let std = (rewards.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n).sqrt();
+    let mut primitives = BTreeMap::new();
+    for (c, name) in batch.primitive_names.iter().enumerate() {
+        primitives.insert(name.to_string(), batch.primitive_mean(c));
+    }
+    for (c, name) in batch.signal_names.iter().enumerate() {
+        primitives.insert(name.to_string(), batch.signal_mean(c));
+    }
+    let zero = rewards
+        .chunks(group)
+        .filter(|g| g.iter().all(|r| *r == g[0]))
+        .count() as f64
+        / (rewards.len() / group).max(1) as f64;
+    IterationMetrics {
+        iteration,
+        reward_mean: mean,
+        reward_std: std,
+        success_rate: batch.primitive_mean(0),
+        primitives,
+        kl: stats.kl,
+        clip_fraction: stats.clip_fraction,
+        entropy: stats.entropy,
+        loss: stats.loss,
+        zero_std_groups: zero,
+        env_steps: batch.steps(),
+        seconds: start.elapsed().as_secs_f64(),
+        validation_success,
+    }
+}
