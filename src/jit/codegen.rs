@@ -1,0 +1,679 @@
+//! Program → CLIF: one function that scores a whole batch.
+//!
+//! The function's signature is
+//! `fn(prims: *const *const f64, sigs: *const *const f64, offsets: *const u32,
+//! out: *mut f64, n: u64)` in the platform's C calling convention (see
+//! `docs/jit.md`). Its shape:
+//!
+//! * the entry block loads the column base pointers the formula reads and
+//!   computes every batch-invariant node (constants and anything built only
+//!   from constants) once;
+//! * a straight-line formula (no reduction, no imported call) runs a loop of
+//!   `f64x2` vectors, [`UNROLL`] vectors per iteration, then a scalar tail;
+//! * every other formula runs a scalar loop, one trajectory per iteration, with
+//!   one inner loop per reduction.
+//!
+//! Every instruction used is bit-identical to the interpreter's operation
+//! (IEEE-754 basic operations, `sqrt`, `fabs`, `fneg`, Cranelift's `fmin`/`fmax`
+//! which are IEEE 754-2019 `minimum`/`maximum` exactly like
+//! [`crate::semantics::min`]); everything else is a call into
+//! [`super::libm`].
+
+use std::collections::HashMap;
+
+use cranelift_codegen::ir::condcodes::{FloatCC, IntCC};
+use cranelift_codegen::ir::{
+    self, AbiParam, Endianness, FuncRef, InstBuilder, MemFlagsData, Signature, Type, Value, types,
+};
+use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
+use cranelift_module::{Linkage, Module, ModuleError};
+
+use crate::program::{BinOp, CmpOp, Func1, Op, Program, Reducer, Window};
+
+/// Vectors per iteration of the SIMD loop: two independent `f64x2` chains keep
+/// both FP ports busy and halve the loop overhead per trajectory.
+pub(crate) const UNROLL: usize = 2;
+
+/// The signature of every scorer.
+pub(crate) fn signature(module: &dyn Module) -> Signature {
+    let ptr = module.target_config().pointer_type();
+    let mut sig = module.make_signature();
+    for _ in 0..4 {
+        sig.params.push(AbiParam::new(ptr));
+    }
+    sig.params.push(AbiParam::new(types::I64));
+    sig
+}
+
+/// True when the formula is straight-line arithmetic that the `f64x2` loop
+/// computes with instructions bit-identical to the scalar ones: no reductions
+/// (their loops have per-trajectory trip counts) and no imported calls (a libm
+/// call per lane would cost more than the vector saves).
+pub(crate) fn vectorizable(program: &Program) -> bool {
+    program.nodes().iter().all(|n| match n.op {
+        Op::Reduce { .. } | Op::Pow(..) => false,
+        Op::Call1(f, _) => matches!(f, Func1::Abs | Func1::Sqrt),
+        _ => true,
+    })
+}
+
+/// The import a node calls, if any.
+pub(crate) fn import_name(op: &Op) -> Option<&'static str> {
+    match op {
+        Op::Call1(Func1::Exp, _) => Some("derl_exp"),
+        Op::Call1(Func1::Log, _) => Some("derl_log"),
+        Op::Call1(Func1::Tanh, _) => Some("derl_tanh"),
+        Op::Call1(Func1::Sigmoid, _) => Some("derl_sigmoid"),
+        Op::Pow(..) => Some("derl_pow"),
+        _ => None,
+    }
+}
+
+/// A computed node: a number, or a condition (`i8` 0/1 in scalar code, an
+/// all-ones/all-zeros `i64x2` mask in vector code).
+#[derive(Debug, Clone, Copy)]
+enum Val {
+    Num(Value),
+    Cond(Value),
+}
+
+/// How many trajectories one value covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Lanes {
+    One,
+    Two,
+}
+
+/// Per-trajectory values shared by every reduction of the trajectory.
+struct Steps {
+    /// First step (absolute index into the signal columns).
+    start: Value,
+    /// Number of steps `T`.
+    len: Value,
+    /// `T / 3` and `2T / 3`, once needed.
+    thirds: Option<(Value, Value)>,
+    /// `T` as f64, once needed.
+    len_f: Option<Value>,
+}
+
+struct Gen<'a, 'b> {
+    b: FunctionBuilder<'b>,
+    program: &'a Program,
+    ptr: Type,
+    prim_base: Vec<Option<Value>>,
+    sig_base: Vec<Option<Value>>,
+    offsets: Value,
+    imports: HashMap<&'static str, FuncRef>,
+}
+
+/// Builds the scorer's body into `func` (whose signature must be
+/// [`signature`]). `simd` asks for the vector loop; it is used only when the
+/// program is [`vectorizable`].
+pub(crate) fn build(
+    module: &mut dyn Module,
+    func: &mut ir::Function,
+    fctx: &mut FunctionBuilderContext,
+    program: &Program,
+    simd: bool,
+) -> Result<(), ModuleError> {
+    let ptr = module.target_config().pointer_type();
+    // Declare imports first, in node order, so the CLIF text is deterministic.
+    let mut import_ids = Vec::new();
+    for n in program.nodes() {
+        if let Some(name) = import_name(&n.op) {
+            if !import_ids.iter().any(|(m, _)| *m == name) {
+                let mut sig = module.make_signature();
+                let arity = if name == "derl_pow" { 2 } else { 1 };
+                for _ in 0..arity {
+                    sig.params.push(AbiParam::new(types::F64));
+                }
+                sig.returns.push(AbiParam::new(types::F64));
+                let id = module.declare_function(name, Linkage::Import, &sig)?;
+                import_ids.push((name, id));
+            }
+        }
+    }
+    let mut imports = HashMap::new();
+    for (name, id) in import_ids {
+        imports.insert(name, module.declare_func_in_func(id, func));
+    }
+
+    let mut b = FunctionBuilder::new(func, fctx);
+    let entry = b.create_block();
+    b.append_block_params_for_function_params(entry);
+    b.switch_to_block(entry);
+    let params = b.block_params(entry).to_vec();
+    let (prims, sigs, offsets, out, n) = (params[0], params[1], params[2], params[3], params[4]);
+
+    // Column base pointers, loaded once per batch.
+    let mut prim_base = vec![None; program.primitives().len()];
+    let mut sig_base = vec![None; program.signals().len()];
+    for node in program.nodes() {
+        match node.op {
+            Op::Primitive(c) if prim_base[c as usize].is_none() => {
+                let off = (c as usize * ptr.bytes() as usize) as i32;
+                prim_base[c as usize] =
+                    Some(b.ins().load(ptr, MemFlagsData::trusted(), prims, off));
+            }
+            Op::Reduce { signal, .. } if sig_base[signal as usize].is_none() => {
+                let off = (signal as usize * ptr.bytes() as usize) as i32;
+                sig_base[signal as usize] =
+                    Some(b.ins().load(ptr, MemFlagsData::trusted(), sigs, off));
+            }
+            _ => {}
+        }
+    }
+    let mut g = Gen {
+        b,
+        program,
+        ptr,
+        prim_base,
+        sig_base,
+        offsets,
+        imports,
+    };
+
+    // Batch-invariant nodes, computed in the entry block.
+    let invariant = invariant_nodes(program);
+    let simd = simd && vectorizable(program) && cfg!(target_endian = "little");
+    let inv_scalar = g.invariants(&invariant, Lanes::One);
+    let inv_vector = if simd {
+        Some(g.invariants(&invariant, Lanes::Two))
+    } else {
+        None
+    };
+
+    let zero = g.b.ins().iconst(types::I64, 0);
+    let exit = g.b.create_block();
+    let scalar = g.b.create_block();
+    g.b.append_block_param(scalar, types::I64);
+
+    if let Some(inv_vector) = inv_vector {
+        // Vector loop over the first `n - n % (2 * UNROLL)` trajectories.
+        let step = (2 * UNROLL) as i64;
+        let nv = g.b.ins().band_imm_s(n, -step);
+        let tail = g.b.create_block();
+        g.b.append_block_param(tail, types::I64);
+        let vbody = g.b.create_block();
+        g.b.append_block_param(vbody, types::I64);
+        let any = g.b.ins().icmp(IntCC::UnsignedLessThan, zero, nv);
+        g.b.ins()
+            .brif(any, vbody, &[zero.into()], tail, &[zero.into()]);
+
+        g.b.switch_to_block(vbody);
+        let i = g.b.block_params(vbody)[0];
+        for u in 0..UNROLL {
+            let iu = if u == 0 {
+                i
+            } else {
+                g.b.ins().iadd_imm_s(i, 2 * u as i64)
+            };
+            let r = g.trajectory(&inv_vector, Lanes::Two, iu);
+            g.store(out, iu, r, Lanes::Two);
+        }
+        let next = g.b.ins().iadd_imm_s(i, step);
+        let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, nv);
+        g.b.ins()
+            .brif(more, vbody, &[next.into()], tail, &[next.into()]);
+
+        g.b.switch_to_block(tail);
+        let i = g.b.block_params(tail)[0];
+        let any = g.b.ins().icmp(IntCC::UnsignedLessThan, i, n);
+        g.b.ins().brif(any, scalar, &[i.into()], exit, &[]);
+    } else {
+        let any = g.b.ins().icmp(IntCC::UnsignedLessThan, zero, n);
+        g.b.ins().brif(any, scalar, &[zero.into()], exit, &[]);
+    }
+
+    // Scalar loop: one trajectory per iteration (a do-while: the guard above
+    // ensures at least one trajectory remains).
+    g.b.switch_to_block(scalar);
+    let i = g.b.block_params(scalar)[0];
+    let r = g.trajectory(&inv_scalar, Lanes::One, i);
+    g.store(out, i, r, Lanes::One);
+    let next = g.b.ins().iadd_imm_s(i, 1);
+    let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, n);
+    g.b.ins().brif(more, scalar, &[next.into()], exit, &[]);
+
+    g.b.switch_to_block(exit);
+    g.b.ins().return_(&[]);
+    g.b.seal_all_blocks();
+    let cfg = module.target_config();
+    g.b.finalize(cfg);
+    Ok(())
+}
+
+/// Nodes whose value is the same for every trajectory: constants and nodes
+/// computed only from them.
+fn invariant_nodes(program: &Program) -> Vec<bool> {
+    let mut inv = vec![false; program.nodes().len()];
+    for (i, n) in program.nodes().iter().enumerate() {
+        inv[i] = match n.op {
+            Op::Const(_) => true,
+            Op::Primitive(_) | Op::Reduce { .. } => false,
+            ref op => op.operands().all(|o| inv[o.index()]),
+        };
+    }
+    inv
+}
+
+impl Gen<'_, '_> {
+    fn invariants(&mut self, invariant: &[bool], lanes: Lanes) -> Vec<Option<Val>> {
+        let mut vals = vec![None; invariant.len()];
+        for (i, &is_inv) in invariant.iter().enumerate() {
+            if is_inv {
+                let op = self.program.nodes()[i].op;
+                // Invariant nodes never read the batch, so no trajectory index
+                // or step data is needed.
+                vals[i] = Some(self.node(&op, &vals, lanes, None));
+            }
+        }
+        vals
+    }
+
+    /// Emits the reward of the trajectory (or trajectories) at index `i`.
+    fn trajectory(&mut self, invariants: &[Option<Val>], lanes: Lanes, i: Value) -> Value {
+        let mut vals = invariants.to_vec();
+        let mut traj = Traj { i, steps: None };
+        for k in 0..vals.len() {
+            if vals[k].is_none() {
+                let op = self.program.nodes()[k].op;
+                vals[k] = Some(self.node(&op, &vals, lanes, Some(&mut traj)));
+            }
+        }
+        let root = vals[self.program.root().index()].expect("every node is computed");
+        self.num(root, lanes)
+    }
+
+    fn store(&mut self, out: Value, i: Value, v: Value, lanes: Lanes) {
+        let addr = self.elem_addr(out, i, 3);
+        let flags = match lanes {
+            Lanes::One => MemFlagsData::trusted(),
+            // Only 8-byte aligned: `trusted` would claim 16.
+            Lanes::Two => MemFlagsData::new().with_notrap(),
+        };
+        self.b.ins().store(flags, v, addr, 0);
+    }
+
+    fn elem_addr(&mut self, base: Value, i: Value, shift: i64) -> Value {
+        let off = self.b.ins().ishl_imm_u(i, shift);
+        let off = if self.ptr == types::I64 {
+            off
+        } else {
+            self.b.ins().ireduce(self.ptr, off)
+        };
+        self.b.ins().iadd(base, off)
+    }
+
+    fn f64const(&mut self, x: f64, lanes: Lanes) -> Value {
+        let c = self.b.ins().f64const(x);
+        match lanes {
+            Lanes::One => c,
+            Lanes::Two => self.b.ins().splat(types::F64X2, c),
+        }
+    }
+
+    /// A condition as a number: 1.0 or 0.0 (how the interpreter stores it).
+    fn num(&mut self, v: Val, lanes: Lanes) -> Value {
+        match v {
+            Val::Num(x) => x,
+            Val::Cond(c) => {
+                let one = self.f64const(1.0, lanes);
+                let zero = self.f64const(0.0, lanes);
+                self.select(c, one, zero, lanes)
+            }
+        }
+    }
+
+    /// A number as a condition: `x != 0` (true for NaN, as in the interpreter).
+    fn cond(&mut self, v: Val, lanes: Lanes) -> Value {
+        match v {
+            Val::Cond(c) => c,
+            Val::Num(x) => {
+                let zero = self.f64const(0.0, lanes);
+                self.b.ins().fcmp(FloatCC::NotEqual, x, zero)
+            }
+        }
+    }
+
+    fn select(&mut self, c: Value, a: Value, b: Value, lanes: Lanes) -> Value {
+        match lanes {
+            Lanes::One => self.b.ins().select(c, a, b),
+            Lanes::Two => {
+                let mask = self.b.ins().bitcast(
+                    types::F64X2,
+                    MemFlagsData::new().with_endianness(Endianness::Little),
+                    c,
+                );
+                self.b.ins().bitselect(mask, a, b)
+            }
+        }
+    }
+
+    fn node(
+        &mut self,
+        op: &Op,
+        vals: &[Option<Val>],
+        lanes: Lanes,
+        traj: Option<&mut Traj>,
+    ) -> Val {
+        let get = |id: crate::program::NodeId| vals[id.index()].expect("operands come first");
+        match *op {
+            Op::Const(c) => Val::Num(self.f64const(c, lanes)),
+            Op::Primitive(c) => {
+                let traj = traj.expect("primitives are never invariant");
+                let base = self.prim_base[c as usize].expect("base loaded in entry");
+                let addr = self.elem_addr(base, traj.i, 3);
+                let v = match lanes {
+                    Lanes::One => self
+                        .b
+                        .ins()
+                        .load(types::F64, MemFlagsData::trusted(), addr, 0),
+                    Lanes::Two => {
+                        self.b
+                            .ins()
+                            .load(types::F64X2, MemFlagsData::new().with_notrap(), addr, 0)
+                    }
+                };
+                Val::Num(v)
+            }
+            Op::Reduce { op, signal, window } => {
+                assert_eq!(lanes, Lanes::One, "reductions are scalar");
+                let traj = traj.expect("reductions are never invariant");
+                Val::Num(self.reduce(op, signal, window, traj))
+            }
+            Op::Neg(a) => {
+                let x = self.num(get(a), lanes);
+                Val::Num(self.b.ins().fneg(x))
+            }
+            Op::Binary(bop, a, c) => {
+                let x = self.num(get(a), lanes);
+                let y = self.num(get(c), lanes);
+                Val::Num(match bop {
+                    BinOp::Add => self.b.ins().fadd(x, y),
+                    BinOp::Sub => self.b.ins().fsub(x, y),
+                    BinOp::Mul => self.b.ins().fmul(x, y),
+                    BinOp::Div => self.b.ins().fdiv(x, y),
+                })
+            }
+            Op::Call1(f, a) => {
+                let x = self.num(get(a), lanes);
+                Val::Num(match f {
+                    Func1::Abs => self.b.ins().fabs(x),
+                    Func1::Sqrt => self.b.ins().sqrt(x),
+                    _ => {
+                        assert_eq!(lanes, Lanes::One, "calls are scalar");
+                        let name = import_name(op).expect("an imported function");
+                        self.call(name, &[x])
+                    }
+                })
+            }
+            Op::Pow(a, k) => {
+                assert_eq!(lanes, Lanes::One, "calls are scalar");
+                let x = self.num(get(a), lanes);
+                let k = self.b.ins().f64const(k);
+                Val::Num(self.call("derl_pow", &[x, k]))
+            }
+            Op::Min(a, c) => {
+                let x = self.num(get(a), lanes);
+                let y = self.num(get(c), lanes);
+                Val::Num(self.b.ins().fmin(x, y))
+            }
+            Op::Max(a, c) => {
+                let x = self.num(get(a), lanes);
+                let y = self.num(get(c), lanes);
+                Val::Num(self.b.ins().fmax(x, y))
+            }
+            Op::Clamp(x, lo, hi) => {
+                let x = self.num(get(x), lanes);
+                let lo = self.num(get(lo), lanes);
+                let hi = self.num(get(hi), lanes);
+                let m = self.b.ins().fmax(x, lo);
+                Val::Num(self.b.ins().fmin(m, hi))
+            }
+            Op::Compare(cop, a, c) => {
+                let x = self.num(get(a), lanes);
+                let y = self.num(get(c), lanes);
+                // Ordered comparisons are false on NaN; `NotEqual` is
+                // "unordered or not equal", so true on NaN: Rust's `!=`.
+                let cc = match cop {
+                    CmpOp::Lt => FloatCC::LessThan,
+                    CmpOp::Le => FloatCC::LessThanOrEqual,
+                    CmpOp::Gt => FloatCC::GreaterThan,
+                    CmpOp::Ge => FloatCC::GreaterThanOrEqual,
+                    CmpOp::Eq => FloatCC::Equal,
+                    CmpOp::Ne => FloatCC::NotEqual,
+                };
+                Val::Cond(self.b.ins().fcmp(cc, x, y))
+            }
+            Op::And(a, c) => {
+                let p = self.cond(get(a), lanes);
+                let q = self.cond(get(c), lanes);
+                Val::Cond(self.b.ins().band(p, q))
+            }
+            Op::Or(a, c) => {
+                let p = self.cond(get(a), lanes);
+                let q = self.cond(get(c), lanes);
+                Val::Cond(self.b.ins().bor(p, q))
+            }
+            Op::Not(a) => {
+                let p = self.cond(get(a), lanes);
+                Val::Cond(match lanes {
+                    Lanes::One => self.b.ins().bxor_imm_u(p, 1),
+                    Lanes::Two => self.b.ins().bnot(p),
+                })
+            }
+            Op::Select(c, a, d) => {
+                let p = self.cond(get(c), lanes);
+                let x = self.num(get(a), lanes);
+                let y = self.num(get(d), lanes);
+                Val::Num(self.select(p, x, y, lanes))
+            }
+        }
+    }
+
+    fn call(&mut self, name: &'static str, args: &[Value]) -> Value {
+        let f = self.imports[name];
+        let inst = self.b.ins().call(f, args);
+        self.b.inst_results(inst)[0]
+    }
+
+    /// `x / 3` for every `u64` `x`: multiply by `ceil(2^65 / 3)` and keep the
+    /// top 63 bits of the 128-bit product (exact for all 64-bit inputs; see the
+    /// unit test), avoiding a 64-bit `udiv` per trajectory.
+    fn div3(&mut self, x: Value) -> Value {
+        let m = self
+            .b
+            .ins()
+            .iconst(types::I64, 0xAAAA_AAAA_AAAA_AAABu64 as i64);
+        let hi = self.b.ins().umulhi(x, m);
+        self.b.ins().ushr_imm_u(hi, 1)
+    }
+
+    fn steps(&mut self, traj: &mut Traj) -> (Value, Value) {
+        if traj.steps.is_none() {
+            let addr = self.elem_addr(self.offsets, traj.i, 2);
+            let s = self
+                .b
+                .ins()
+                .load(types::I32, MemFlagsData::trusted(), addr, 0);
+            let e = self
+                .b
+                .ins()
+                .load(types::I32, MemFlagsData::trusted(), addr, 4);
+            let s = self.b.ins().uextend(types::I64, s);
+            let e = self.b.ins().uextend(types::I64, e);
+            let len = self.b.ins().isub(e, s);
+            traj.steps = Some(Steps {
+                start: s,
+                len,
+                thirds: None,
+                len_f: None,
+            });
+        }
+        let st = traj.steps.as_ref().expect("just set");
+        (st.start, st.len)
+    }
+
+    /// The window's step range relative to the trajectory's first step, as in
+    /// [`crate::semantics::window_range`].
+    fn window(&mut self, window: Window, traj: &mut Traj) -> (Value, Value) {
+        let (_, t) = self.steps(traj);
+        let thirds = |g: &mut Self, traj: &mut Traj| {
+            let st = traj.steps.as_mut().expect("steps loaded");
+            if let Some(th) = st.thirds {
+                return th;
+            }
+            let t3 = g.div3(t);
+            // T < 2^32 (u32 offsets), so 2T cannot overflow.
+            let t2 = g.b.ins().ishl_imm_u(t, 1);
+            let t23 = g.div3(t2);
+            traj.steps.as_mut().expect("steps loaded").thirds = Some((t3, t23));
+            (t3, t23)
+        };
+        match window {
+            Window::All => {
+                let z = self.b.ins().iconst(types::I64, 0);
+                (z, t)
+            }
+            Window::Early => {
+                let z = self.b.ins().iconst(types::I64, 0);
+                (z, thirds(self, traj).0)
+            }
+            Window::Mid => thirds(self, traj),
+            Window::Late => (thirds(self, traj).1, t),
+            Window::Frac(a, b) => {
+                let tf = match traj.steps.as_ref().and_then(|s| s.len_f) {
+                    Some(tf) => tf,
+                    None => {
+                        let tf = self.b.ins().fcvt_from_uint(types::F64, t);
+                        traj.steps.as_mut().expect("steps loaded").len_f = Some(tf);
+                        tf
+                    }
+                };
+                let mut at = |f: f64| {
+                    // floor(f * T) in f64, then Rust's saturating `as usize`
+                    // (NaN and negatives to 0) and `.min(T)`.
+                    let c = self.b.ins().f64const(f);
+                    let x = self.b.ins().fmul(c, tf);
+                    let x = self.b.ins().floor(x);
+                    let x = self.b.ins().fcvt_to_uint_sat(types::I64, x);
+                    self.b.ins().umin(x, t)
+                };
+                let s = at(a);
+                let e = at(b);
+                let e = self.b.ins().umax(e, s);
+                (s, e)
+            }
+        }
+    }
+
+    fn reduce(&mut self, op: Reducer, signal: u32, window: Window, traj: &mut Traj) -> Value {
+        let (start, _) = self.steps(traj);
+        let (ws, we) = self.window(window, traj);
+        let lo = self.b.ins().iadd(start, ws);
+        let hi = self.b.ins().iadd(start, we);
+        let base = self.sig_base[signal as usize].expect("base loaded in entry");
+        let join = self.b.create_block();
+        self.b.append_block_param(join, types::F64);
+        let zero = self.b.ins().f64const(0.0);
+        let nonempty = self.b.ins().icmp(IntCC::UnsignedLessThan, lo, hi);
+        let load = |g: &mut Self, k: Value| {
+            let addr = g.elem_addr(base, k, 3);
+            g.b.ins().load(types::F64, MemFlagsData::trusted(), addr, 0)
+        };
+        match op {
+            Reducer::First | Reducer::Last => {
+                let pick = self.b.create_block();
+                self.b.ins().brif(nonempty, pick, &[], join, &[zero.into()]);
+                self.b.switch_to_block(pick);
+                let k = if op == Reducer::First {
+                    lo
+                } else {
+                    self.b.ins().iadd_imm_s(hi, -1)
+                };
+                let v = load(self, k);
+                self.b.ins().jump(join, &[v.into()]);
+            }
+            Reducer::Sum | Reducer::Mean | Reducer::Min | Reducer::Max => {
+                // The fold starts from the first step (not from 0: `0 + -0`
+                // is `+0`), then a do-while over the rest.
+                let init = self.b.create_block();
+                let body = self.b.create_block();
+                self.b.append_block_param(body, types::I64);
+                self.b.append_block_param(body, types::F64);
+                let done = self.b.create_block();
+                self.b.append_block_param(done, types::F64);
+                self.b.ins().brif(nonempty, init, &[], join, &[zero.into()]);
+
+                self.b.switch_to_block(init);
+                let first = load(self, lo);
+                let k1 = self.b.ins().iadd_imm_s(lo, 1);
+                let more = self.b.ins().icmp(IntCC::UnsignedLessThan, k1, hi);
+                self.b.ins().brif(
+                    more,
+                    body,
+                    &[k1.into(), first.into()],
+                    done,
+                    &[first.into()],
+                );
+
+                self.b.switch_to_block(body);
+                let k = self.b.block_params(body)[0];
+                let acc = self.b.block_params(body)[1];
+                let v = load(self, k);
+                let acc = match op {
+                    Reducer::Min => self.b.ins().fmin(acc, v),
+                    Reducer::Max => self.b.ins().fmax(acc, v),
+                    _ => self.b.ins().fadd(acc, v),
+                };
+                let k = self.b.ins().iadd_imm_s(k, 1);
+                let more = self.b.ins().icmp(IntCC::UnsignedLessThan, k, hi);
+                self.b
+                    .ins()
+                    .brif(more, body, &[k.into(), acc.into()], done, &[acc.into()]);
+
+                self.b.switch_to_block(done);
+                let acc = self.b.block_params(done)[0];
+                let r = if op == Reducer::Mean {
+                    let count = self.b.ins().isub(hi, lo);
+                    let count = self.b.ins().fcvt_from_uint(types::F64, count);
+                    self.b.ins().fdiv(acc, count)
+                } else {
+                    acc
+                };
+                self.b.ins().jump(join, &[r.into()]);
+            }
+        }
+        self.b.switch_to_block(join);
+        self.b.block_params(join)[0]
+    }
+}
+
+/// The trajectory being emitted.
+struct Traj {
+    /// Its index.
+    i: Value,
+    /// Its steps, once a reduction needed them.
+    steps: Option<Steps>,
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn div3_by_multiplication_is_exact() {
+        let div3 = |x: u64| ((((x as u128) * 0xAAAA_AAAA_AAAA_AAABu128) >> 64) as u64) >> 1;
+        for x in 0..100_000u64 {
+            assert_eq!(div3(x), x / 3, "{x}");
+        }
+        for x in [
+            u32::MAX as u64,
+            2 * u32::MAX as u64,
+            u64::MAX,
+            u64::MAX - 1,
+            1 << 63,
+        ] {
+            assert_eq!(div3(x), x / 3, "{x}");
+        }
+    }
+}
