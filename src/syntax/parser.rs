@@ -254,6 +254,11 @@ fn syntax_error(text: &str, e: pest::error::Error<Rule>) -> Diagnostic {
         Some(TokenKind::Assign) if expects("`==`") || expects("a comparison operator") => {
             Some("compare with `==`".into())
         }
+        Some(
+            TokenKind::All | TokenKind::Early | TokenKind::Mid | TokenKind::Late | TokenKind::Frac,
+        ) => Some(
+            "a window is the second argument of a reduction, e.g. `mean(subgoal, early)`".into(),
+        ),
         _ if expects("`;`") => Some("end each item with `;`".into()),
         _ if expects("`)`") => Some("close every `(` with `)`".into()),
         _ => None,
@@ -319,19 +324,28 @@ fn describe_expected(rules: &[Rule]) -> Vec<String> {
         };
         push(desc);
     }
+    // `if` starts an expression; saying both is noise.
+    if out.iter().any(|d| d == "an expression") {
+        out.retain(|d| d != "`if`");
+    }
     out
 }
 
 /// A stable order for "expected" lists: punctuation first, then words.
-fn expected_order(r: Rule) -> (u8, String) {
+fn expected_order(r: Rule) -> (u8, usize, String) {
     let name = format!("{r:?}");
-    let class = match TokenKind::from_rule_name(&name) {
+    let kind = TokenKind::from_rule_name(&name);
+    let class = match kind {
         Some(k) if k.fixed_text().is_some() && !k.is_keyword() => 0,
         Some(_) => 1,
         None if r == Rule::EOI => 3,
         None => 2,
     };
-    (class, name)
+    // Within a class, the lexer's declaration order (`+ - * /`, ...).
+    let pos = kind
+        .and_then(|k| TokenKind::ALL.iter().position(|x| *x == k))
+        .unwrap_or(0);
+    (class, pos, name)
 }
 
 /// Plain `//` comments (not `///` or `//!`), for the formatter.
@@ -438,11 +452,15 @@ impl Builder<'_, '_> {
     fn item(&mut self, p: Pair<'_, Rule>) -> PResult<()> {
         let rule = p.as_rule();
         let whole = span_of(&p);
-        let blank_before = self.text[self.last_item_end..whole.start as usize]
-            .matches('\n')
-            .count()
-            >= 2
-            && !self.module.items.is_empty();
+        // A blank line is a whitespace-only line strictly inside the gap (the
+        // first and last pieces are the rest of the previous item's line and the
+        // start of this one's).
+        let gap: Vec<&str> = self.text[self.last_item_end..whole.start as usize]
+            .split('\n')
+            .collect();
+        let blank_before = !self.module.items.is_empty()
+            && gap.len() > 2
+            && gap[1..gap.len() - 1].iter().any(|l| l.trim().is_empty());
         self.last_item_end = whole.end as usize;
         let mut docs = Vec::new();
         let mut inner = p.into_inner().peekable();

@@ -44,7 +44,10 @@ pub fn run(args: &Args) -> i32 {
         Err(code) => return code,
     };
     let Some(program) = compiled.program else {
-        eprintln!("error: {} declares a domain but has no `reward` to evaluate", args.file.display());
+        eprintln!(
+            "error: {} declares a domain but has no `reward` to evaluate",
+            args.file.display()
+        );
         return 1;
     };
     let text = match std::fs::read_to_string(&args.input) {
@@ -124,7 +127,11 @@ fn read_batch(program: &Program, path: &Path, text: &str) -> Result<BatchBuf, Ve
             Err(e) => errors.push(format!("{at}: {e}")),
         }
     }
-    if errors.is_empty() { Ok(batch) } else { Err(errors) }
+    if errors.is_empty() {
+        Ok(batch)
+    } else {
+        Err(errors)
+    }
 }
 
 /// Which primitive and signal columns the formula reads.
@@ -160,17 +167,24 @@ fn read_line(
             let hint = derl::resolve::did_you_mean(key, &names)
                 .map(|n| format!(" (did you mean `{n}`?)"))
                 .unwrap_or_default();
-            return Err(format!("field `{key}`: not a primitive or signal of this domain{hint}"));
+            return Err(format!(
+                "field `{key}`: not a primitive or signal of this domain{hint}"
+            ));
         }
     }
     for (i, p) in program.primitives().iter().enumerate() {
         prims[i] = match obj.get(&p.name) {
-            None if used_p[i] => return Err(format!("field `{}`: missing (the reward reads this primitive)", p.name)),
+            None if used_p[i] => {
+                return Err(format!(
+                    "field `{}`: missing (the reward reads this primitive)",
+                    p.name
+                ));
+            }
             None => p.range.lo,
             Some(v) => {
-                let x = v
-                    .as_f64()
-                    .ok_or_else(|| format!("field `{}`: expected a number, found {}", p.name, kind(v)))?;
+                let x = v.as_f64().ok_or_else(|| {
+                    format!("field `{}`: expected a number, found {}", p.name, kind(v))
+                })?;
                 in_range(&p.name, x, p.range, None)?;
                 x
             }
@@ -180,7 +194,12 @@ fn read_line(
     for (i, s) in program.signals().iter().enumerate() {
         sigs[i].clear();
         match obj.get(&s.name) {
-            None if used_s[i] => return Err(format!("field `{}`: missing (the reward reads this signal)", s.name)),
+            None if used_s[i] => {
+                return Err(format!(
+                    "field `{}`: missing (the reward reads this signal)",
+                    s.name
+                ));
+            }
             None => {}
             Some(Value::Array(xs)) => {
                 if let Some((n, other)) = steps {
@@ -195,19 +214,31 @@ fn read_line(
                 steps = Some((xs.len(), &s.name));
                 for (t, v) in xs.iter().enumerate() {
                     let x = v.as_f64().ok_or_else(|| {
-                        format!("field `{}`: step {t}: expected a number, found {}", s.name, kind(v))
+                        format!(
+                            "field `{}`: step {t}: expected a number, found {}",
+                            s.name,
+                            kind(v)
+                        )
                     })?;
                     in_range(&s.name, x, s.range, Some(t))?;
                     sigs[i].push(x);
                 }
             }
-            Some(v) => return Err(format!("field `{}`: expected an array of numbers (one per step), found {}", s.name, kind(v))),
+            Some(v) => {
+                return Err(format!(
+                    "field `{}`: expected an array of numbers (one per step), found {}",
+                    s.name,
+                    kind(v)
+                ));
+            }
         }
     }
     let n = steps.map_or(0, |(n, _)| n);
     if let Some(h) = program.horizon() {
         if n > h as usize {
-            return Err(format!("trajectory has {n} steps; the domain's horizon is {h}"));
+            return Err(format!(
+                "trajectory has {n} steps; the domain's horizon is {h}"
+            ));
         }
     }
     // Signals the reward does not read get their lower bound at every step.
@@ -219,12 +250,20 @@ fn read_line(
     Ok(())
 }
 
-fn in_range(name: &str, x: f64, r: derl::program::ValueRange, step: Option<usize>) -> Result<(), String> {
+fn in_range(
+    name: &str,
+    x: f64,
+    r: derl::program::ValueRange,
+    step: Option<usize>,
+) -> Result<(), String> {
     if r.contains(x) {
         return Ok(());
     }
     let at = step.map(|t| format!(" step {t}:")).unwrap_or_default();
-    Err(format!("field `{name}`:{at} {x} is outside the declared range [{}, {}]", r.lo, r.hi))
+    Err(format!(
+        "field `{name}`:{at} {x} is outside the declared range [{}, {}]",
+        r.lo, r.hi
+    ))
 }
 
 fn kind(v: &Value) -> &'static str {

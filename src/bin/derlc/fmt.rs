@@ -29,11 +29,19 @@ enum Outcome {
 pub fn run(args: &Args) -> i32 {
     let mut code = 0;
     for path in &args.files {
-        let r = if path == Path::new("-") { stdin(args.check) } else { file(path, args.check) };
+        let r = if path == Path::new("-") {
+            stdin(args.check)
+        } else {
+            file(path, args.check)
+        };
         match r {
             Ok(Outcome::Unchanged) => {}
             Ok(Outcome::Changed) if args.check => {
-                eprintln!("{}: not formatted (run `derlc fmt {}`)", path.display(), path.display());
+                eprintln!(
+                    "{}: not formatted (run `derlc fmt {}`)",
+                    path.display(),
+                    path.display()
+                );
                 code = code.max(1);
             }
             Ok(Outcome::Changed) => eprintln!("formatted {}", path.display()),
@@ -56,7 +64,10 @@ fn format_source(src: &SourceFile) -> Result<String, i32> {
     // Never write a file whose tree the formatter changed.
     let again = parse(&out, &Limits::default()).module;
     if again.as_ref().map(sexpr) != Some(sexpr(&module)) {
-        eprintln!("error: {}: the formatter would change the formula; file left untouched (please report this bug)", src.name);
+        eprintln!(
+            "error: {}: the formatter would change the formula; file left untouched (please report this bug)",
+            src.name
+        );
         return Err(2);
     }
     Ok(out)
@@ -90,14 +101,24 @@ fn stdin(check: bool) -> Result<Outcome, i32> {
     if !check {
         print!("{out}");
     }
-    Ok(if out == text { Outcome::Unchanged } else { Outcome::Changed })
+    Ok(if out == text {
+        Outcome::Unchanged
+    } else {
+        Outcome::Changed
+    })
 }
 
 /// Writes through a temporary file in the same directory and renames it over
 /// the original, so a crash leaves either the old or the new file, never half.
 fn write_atomically(path: &Path, text: &str) -> std::io::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.derlc-fmt.{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;

@@ -1,0 +1,72 @@
+# DERL: the two commands a new user needs are `make demo` and `make test`.
+# Both set up everything themselves (libtorch in a project-local venv on first use).
+
+SHELL := /bin/bash
+VENV ?= $(CURDIR)/.venv
+# tch/torch-sys find libtorch through this python (scripts/setup-libtorch.sh).
+TORCH_ENV = LIBTORCH_USE_PYTORCH=1 VIRTUAL_ENV=$(VENV) PATH="$(VENV)/bin:$$PATH"
+FUZZ_SECONDS ?= 15
+# `cargo fuzz` needs nightly features: a nightly toolchain if present, else bootstrap.
+FUZZ = $(shell rustup toolchain list 2>/dev/null | grep -q nightly && echo "cargo +nightly fuzz" || echo "RUSTC_BOOTSTRAP=1 cargo fuzz")
+FUZZ_TARGETS = parse jit_diff automaton
+
+.PHONY: all build derlc test test-rust demo bench fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
+
+all: build
+
+## libtorch: create .venv with torch==2.13.0 when it is missing (idempotent)
+libtorch:
+	@scripts/setup-libtorch.sh > /dev/null
+
+## build: everything, release
+build: libtorch
+	$(TORCH_ENV) cargo build --release --workspace
+
+## derlc: the compiler alone (needs no libtorch)
+derlc:
+	cargo build --release -p derl --bin derlc
+
+## test: the whole suite: unit, integration, property, snapshot tests and a short fuzz run
+test: test-rust fuzz-smoke
+
+test-rust: libtorch
+	$(TORCH_ENV) cargo test --workspace --release
+
+## demo: a small end-to-end DERL run on built-in defaults
+demo: build
+	./target/release/derlc check examples/language/tour.drl examples/household/*.drl
+	./target/release/derl run examples/household/quick.toml --out runs/demo
+
+## bench: criterion benchmarks (checker, JIT, automaton) and the runtime's figures
+bench: libtorch
+	$(TORCH_ENV) cargo bench --workspace
+
+## soundness: the long checker soundness campaign (>= 1 000 000 cases)
+soundness:
+	cargo test --release -p derl --test check_soundness -- --ignored --nocapture
+
+cargo-fuzz:
+	@command -v cargo-fuzz > /dev/null || cargo install cargo-fuzz --locked
+
+## fuzz-smoke: each fuzz target for FUZZ_SECONDS (CI runs this)
+fuzz-smoke: cargo-fuzz
+	@mkdir -p fuzz/corpus
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p fuzz/corpus/$$t; cp -n tests/corpus/errors/*.drl examples/*/*.drl fuzz/corpus/$$t/ 2>/dev/null || true; \
+	  echo "fuzz $$t for $(FUZZ_SECONDS)s"; \
+	  (cd fuzz && $(FUZZ) run --sanitizer none $$t corpus/$$t -- -max_total_time=$(FUZZ_SECONDS) -max_len=4096 2>&1 | tail -3) || exit 1; \
+	done
+
+## fuzz: a long campaign by hand: make fuzz TARGET=parse FUZZ_SECONDS=3600
+fuzz: cargo-fuzz
+	cd fuzz && $(FUZZ) run $(TARGET) -- -max_total_time=$(FUZZ_SECONDS)
+
+lint:
+	cargo fmt --all -- --check
+	$(TORCH_ENV) cargo clippy --workspace --all-targets -- -D warnings
+
+fmt:
+	cargo fmt --all
+
+clean:
+	cargo clean

@@ -1,0 +1,275 @@
+//! `derlc` as a user runs it: exit codes, output formats, data errors, fmt.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn derlc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_derlc"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("derlc runs")
+}
+
+fn temp(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("derlc-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn s(p: &PathBuf) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn check_exit_codes() {
+    let good = temp(
+        "good.drl",
+        "use household;\nreward 0.7 * success + 0.3 * mean(subgoal, late);\n",
+    );
+    let warn = temp(
+        "warn.drl",
+        "use household;\nlet unused = 1;\nreward success;\n",
+    );
+    let bad = temp("bad.drl", "use household;\nreward sucess;\n");
+    assert_eq!(derlc(&["check", s(&good)]).status.code(), Some(0));
+    assert_eq!(derlc(&["check", s(&warn)]).status.code(), Some(0));
+    assert_eq!(derlc(&["check", s(&good), s(&bad)]).status.code(), Some(1));
+    assert_eq!(
+        derlc(&["check", "/nonexistent/x.drl"]).status.code(),
+        Some(2)
+    );
+    assert_eq!(derlc(&["check"]).status.code(), Some(2));
+    assert_eq!(
+        derlc(&["check", "--format", "xml", s(&good)]).status.code(),
+        Some(2)
+    );
+    assert_eq!(
+        derlc(&["check", "--deny", "warnings", s(&warn)])
+            .status
+            .code(),
+        Some(1)
+    );
+    assert_eq!(
+        derlc(&["check", "--deny", "unused-let", s(&warn)])
+            .status
+            .code(),
+        Some(1)
+    );
+    let out = derlc(&["check", "--allow", "unused-let", s(&warn)]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).is_empty());
+}
+
+#[test]
+fn check_human_output_points_at_the_error() {
+    let bad = temp("typo.drl", "use household;\nreward 0.5 * sucess;\n");
+    let out = derlc(&["check", s(&bad)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("[unknown-name]"), "{err}");
+    assert!(err.contains("typo.drl:2:14"), "{err}");
+    assert!(err.contains("did you mean `success`?"), "{err}");
+    assert!(
+        err.contains("^") || err.contains("─┬─") || err.contains("┬"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_json_has_one_object_per_file() {
+    let good = temp("j1.drl", "0.4 * g1 + 0.6 * g2");
+    let bad = temp("j2.drl", "0.4 * g1 +\n  0.6 * g5");
+    let out = derlc(&[
+        "check",
+        "--domain",
+        "paper_math",
+        "--format",
+        "json",
+        s(&good),
+        s(&bad),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[0]["ok"], true);
+    assert_eq!(lines[0]["file"], s(&good));
+    assert_eq!(lines[1]["ok"], false);
+    let d = &lines[1]["diagnostics"][0];
+    assert_eq!(d["severity"], "error");
+    assert_eq!(d["code"], "unknown-name");
+    assert_eq!(
+        (d["line"].as_u64(), d["column"].as_u64()),
+        (Some(2), Some(9))
+    );
+    assert_eq!(
+        (d["end_line"].as_u64(), d["end_column"].as_u64()),
+        (Some(2), Some(11))
+    );
+    assert!(d["message"].as_str().unwrap().contains("g5"));
+}
+
+#[test]
+fn eval_prints_one_reward_per_line() {
+    let f = temp("e.drl", "(g1 * 0.5 + g2 * 0.3) / (g3 + g4)");
+    let data = temp(
+        "e.jsonl",
+        "{\"g1\": 1, \"g2\": 0.5, \"g3\": 0.25, \"g4\": 0.125}\n\n{\"g1\": 1e-6, \"g2\": 1, \"g3\": 1, \"g4\": 1}\n",
+    );
+    for engine in ["jit", "interp"] {
+        let out = derlc(&[
+            "eval",
+            "--domain",
+            "paper_math",
+            "--engine",
+            engine,
+            s(&f),
+            "--input",
+            s(&data),
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        // Python: (1*0.5+0.5*0.3)/(0.25+0.125) and (1e-6*0.5+1*0.3)/(1+1)
+        assert_eq!(
+            text,
+            "{\"reward\":1.7333333333333334}\n{\"reward\":0.15000025}\n"
+        );
+    }
+}
+
+#[test]
+fn eval_signals_and_optional_unused_fields() {
+    let f = temp(
+        "h.drl",
+        "use household;\nreward 0.5 * success + 0.5 * mean(subgoal, all);\n",
+    );
+    let data = temp(
+        "h.jsonl",
+        "{\"success\": 1, \"subgoal\": [0, 1, 1, 0]}\n{\"success\": 0, \"subgoal\": []}\n",
+    );
+    let out = derlc(&["eval", s(&f), "--input", s(&data)]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8(out.stdout).unwrap(),
+        "{\"reward\":0.75}\n{\"reward\":0.0}\n"
+    );
+}
+
+#[test]
+fn eval_bad_data_names_line_and_field() {
+    let f = temp(
+        "b.drl",
+        "use household;\nreward 0.5 * success + 0.5 * mean(subgoal, all);\n",
+    );
+    for (data, want) in [
+        ("{\"subgoal\": [1]}", "h:1: field `success`: missing"),
+        (
+            "{\"success\": 1, \"subgoal\": [1], \"sucess\": 1}",
+            "field `sucess`: not a primitive or signal of this domain (did you mean `success`?)",
+        ),
+        (
+            "{\"success\": \"yes\", \"subgoal\": []}",
+            "field `success`: expected a number, found a string",
+        ),
+        (
+            "{\"success\": 2, \"subgoal\": []}",
+            "field `success`: 2 is outside the declared range [0, 1]",
+        ),
+        (
+            "{\"success\": 1, \"subgoal\": [0.5, 7]}",
+            "field `subgoal`: step 1: 7 is outside the declared range [0, 1]",
+        ),
+        (
+            "{\"success\": 1, \"subgoal\": 1}",
+            "field `subgoal`: expected an array",
+        ),
+        ("{\"success\": NaN, \"subgoal\": []}", "not a JSON object"),
+        (
+            "{\"success\": 1, \"subgoal\": [0.5], \"moved\": [1, 1]}",
+            "every signal needs one value per step",
+        ),
+    ] {
+        let input = temp(
+            "bad-data.jsonl",
+            &format!("{{\"success\": 1, \"subgoal\": []}}\n{data}\n"),
+        );
+        let out = derlc(&["eval", s(&f), "--input", s(&input)]);
+        assert_eq!(out.status.code(), Some(1), "{data}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let want = want.replace("h:1:", "bad-data.jsonl:2:");
+        assert!(err.contains(&want), "{data}: {err}");
+        assert!(err.contains("bad-data.jsonl:2:"), "{data}: {err}");
+        assert!(out.stdout.is_empty(), "nothing printed for bad data");
+    }
+    let long = format!(
+        "{{\"success\": 1, \"subgoal\": [{}]}}\n",
+        vec!["0"; 51].join(",")
+    );
+    let input = temp("long.jsonl", &long);
+    let err =
+        String::from_utf8_lossy(&derlc(&["eval", s(&f), "--input", s(&input)]).stderr).into_owned();
+    assert!(err.contains("horizon is 50"), "{err}");
+}
+
+#[test]
+fn fmt_rewrites_checks_and_is_idempotent() {
+    let f = temp(
+        "f.drl",
+        "use household;\nreward   0.70*success+(0.3*mean( subgoal ,late ));\n",
+    );
+    assert_eq!(derlc(&["fmt", "--check", s(&f)]).status.code(), Some(1));
+    assert_eq!(derlc(&["fmt", s(&f)]).status.code(), Some(0));
+    let text = std::fs::read_to_string(&f).unwrap();
+    assert_eq!(
+        text,
+        "use household;\nreward 0.7 * success + 0.3 * mean(subgoal, late);\n"
+    );
+    assert_eq!(derlc(&["fmt", "--check", s(&f)]).status.code(), Some(0));
+    let broken = temp("broken.drl", "reward (1 + ;\n");
+    assert_eq!(derlc(&["fmt", s(&broken)]).status.code(), Some(1));
+    assert_eq!(
+        std::fs::read_to_string(&broken).unwrap(),
+        "reward (1 + ;\n",
+        "a broken file is left alone"
+    );
+}
+
+#[test]
+fn examples_pass_check() {
+    let mut files = Vec::new();
+    for dir in ["examples/language", "examples/paper_math"] {
+        for e in std::fs::read_dir(dir).unwrap() {
+            files.push(e.unwrap().path());
+        }
+    }
+    for f in files {
+        let domain = if f.starts_with("examples/paper_math") {
+            "paper_math"
+        } else {
+            "household"
+        };
+        let out = derlc(&["check", "--domain", domain, f.to_str().unwrap()]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}: {}",
+            f.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
