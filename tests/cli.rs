@@ -273,3 +273,37 @@ fn examples_pass_check() {
         );
     }
 }
+
+#[test]
+fn stdlib_dirs_add_user_domains() {
+    let dir = std::env::temp_dir().join(format!("derlc-stdlib-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("robot.drl"), "/// Reached the target.\noutcome primitive reached: [0, 1];\nsignal torque: [-1, 1];\nhorizon 100;\n").unwrap();
+    let f = temp("robot_reward.drl", "use robot;\nreward reached - 0.1 * mean(torque, all);\n");
+    let without = derlc(&["check", s(&f)]);
+    assert_eq!(without.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&without.stderr).contains("no domain named `robot`"));
+    let with = derlc(&["check", "--stdlib", dir.to_str().unwrap(), s(&f)]);
+    assert_eq!(with.status.code(), Some(0), "{}", String::from_utf8_lossy(&with.stderr));
+    // A domain file is checked as declarations only.
+    let dom = derlc(&["check", dir.join("robot.drl").to_str().unwrap()]);
+    assert_eq!(dom.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&dom.stdout).contains("declarations only"));
+    // An error inside a user domain is reported in that file.
+    std::fs::write(dir.join("broken.drl"), "primitive a: [1, 0];\n").unwrap();
+    let g = temp("uses_broken.drl", "use broken;\nreward a;\n");
+    let out = derlc(&["check", "--stdlib", dir.to_str().unwrap(), s(&g)]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("broken.drl:1:"), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn works_from_any_directory() {
+    let f = temp("anywhere.drl", "use household;\nreward success;\n");
+    let out = Command::new(env!("CARGO_BIN_EXE_derlc"))
+        .args(["check", s(&f)])
+        .current_dir(std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+}

@@ -96,8 +96,8 @@ pub fn run(args: &Args) -> i32 {
 }
 
 fn score_jit(program: &Program, view: &derl::BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
-    // The JIT lands with issue C; until then the interpreter is the engine.
-    derl::interp::score(program, view, out).map_err(|e| e.to_string())
+    let scorer = derl::jit::Scorer::compile(program).map_err(|e| format!("JIT compile failed: {e}"))?;
+    scorer.score(view, out).map_err(|e| e.to_string())
 }
 
 /// Parses and validates every line; all errors, each naming line and field.
