@@ -14,6 +14,8 @@ use derl_runtime::reward::Reward;
 use derl_runtime::rollout::{self, Sampling};
 use derl_runtime::train::{self, TrainError, TrainOptions};
 
+mod report;
+
 #[derive(Parser)]
 #[command(
     name = "derl",
@@ -71,6 +73,13 @@ enum Command {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+    },
+    /// Aggregate run directories into a markdown table (mean ± std over seeds,
+    /// one row per reward file).
+    Report {
+        /// Run directories written by `derl train`.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
     },
     /// Print a generated task and the scripted oracle's solution.
     Task {
@@ -154,7 +163,7 @@ fn run(cli: Cli) -> Result<()> {
             };
             let s = &result.summary;
             println!(
-                "{}: seed {} validation {:.3}  {}  ({:.1} s, {:.0} env steps/s, scoring {:.2}% of the loop)",
+                "{}: seed {} validation {:.3}  {}  ({:.1} s wall, {} CPU, {:.0} env steps/s, scoring {:.2}% of the loop)",
                 s.reward,
                 s.seed,
                 s.validation.success,
@@ -164,6 +173,9 @@ fn run(cli: Cli) -> Result<()> {
                     .collect::<Vec<_>>()
                     .join("  "),
                 s.timings.total_s,
+                s.timings
+                    .cpu_s
+                    .map_or("?".to_string(), |c| format!("{c:.1} s")),
                 s.env_steps_per_s,
                 100.0 * s.scoring_share
             );
@@ -203,6 +215,10 @@ fn run(cli: Cli) -> Result<()> {
                     println!("  {t:<20} {s:.3}");
                 }
             }
+            Ok(())
+        }
+        Command::Report { runs } => {
+            print!("{}", report::table(&runs)?);
             Ok(())
         }
         Command::Task { split, index } => {

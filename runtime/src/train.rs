@@ -121,6 +121,20 @@ pub struct Timings {
     pub eval_s: f64,
     /// Training environment steps.
     pub env_steps: u64,
+    /// CPU seconds of the calling thread (Linux; `None` elsewhere): on a busy
+    /// machine this, not wall time, is the run's cost.
+    pub cpu_s: Option<f64>,
+}
+
+/// CPU time of the calling thread, from `/proc/thread-self/stat` (utime +
+/// stime in clock ticks of 1/100 s, the Linux default `USER_HZ`).
+pub fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
 }
 
 /// `summary.json`.
@@ -184,6 +198,7 @@ pub fn train(
     // One intra-op thread per run: parallel inner runs each get a core.
     tch::set_num_threads(1);
     let start = Instant::now();
+    let cpu_start = thread_cpu_seconds();
     let deadline = {
         let own = (cfg.wall_time_limit_s > 0.0)
             .then(|| start + Duration::from_secs_f64(cfg.wall_time_limit_s));
@@ -383,6 +398,10 @@ pub fn train(
     }
     timings.eval_s += t3.elapsed().as_secs_f64();
     timings.total_s = start.elapsed().as_secs_f64();
+    timings.cpu_s = match (cpu_start, thread_cpu_seconds()) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
     let loop_s = timings.rollout_s + timings.score_s + timings.update_s;
     let summary = Summary {
         reward: reward.name.clone(),
@@ -445,5 +464,30 @@ fn iteration_metrics(
         env_steps: batch.steps(),
         seconds: start.elapsed().as_secs_f64(),
         validation_success,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parallel inner runs move rewards, options and results across threads.
+    #[test]
+    fn run_types_cross_threads() {
+        fn send<T: Send>() {}
+        fn sync<T: Sync>() {}
+        send::<TrainResult>();
+        send::<Policy>();
+        send::<TrainOptions>();
+        send::<Reward>();
+        sync::<Reward>();
+    }
+
+    #[test]
+    fn thread_cpu_time_is_readable_on_linux() {
+        if cfg!(target_os = "linux") {
+            let t = thread_cpu_seconds().expect("/proc/thread-self/stat");
+            assert!(t >= 0.0);
+        }
     }
 }

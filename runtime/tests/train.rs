@@ -1,0 +1,286 @@
+//! End-to-end: training improves L0 success, runs are deterministic, and the
+//! `derl` binary writes a complete run directory and fails cleanly on bad input.
+
+use std::path::Path;
+use std::process::Command;
+
+use derl_runtime::config::TrainConfig;
+use derl_runtime::household::{Split, features};
+use derl_runtime::policy::{Policy, PolicySpec};
+use derl_runtime::reward::Reward;
+use derl_runtime::rollout::{self, Sampling};
+use derl_runtime::train::{self, TrainError, TrainOptions};
+
+const AVG: &str = include_str!("../../examples/household/avg.drl");
+const SAMPLE: Sampling = Sampling {
+    temperature: 1.0,
+    greedy: false,
+};
+
+fn avg_reward() -> Reward {
+    Reward::compile("avg.drl", AVG)
+        .expect("examples/household/avg.drl compiles")
+        .0
+}
+
+#[test]
+fn training_beats_the_untrained_policy_on_l0() {
+    let cfg = TrainConfig {
+        seed: 0,
+        ..TrainConfig::default()
+    };
+    let fresh = Policy::new(
+        PolicySpec {
+            features: features::FEATURES,
+            hidden: cfg.policy.hidden.clone(),
+        },
+        0,
+    );
+    let before = rollout::evaluate(&fresh, Split::L0, 100, 50, SAMPLE)
+        .unwrap()
+        .success;
+    let result = train::train(&cfg, &avg_reward(), &TrainOptions::default()).unwrap();
+    let after = rollout::evaluate(&result.policy, Split::L0, 100, 50, SAMPLE)
+        .unwrap()
+        .success;
+    eprintln!("L0 success before {before:.2}, after {after:.2}");
+    assert!(
+        after >= before + 0.4,
+        "L0 success before {before:.2}, after {after:.2}"
+    );
+}
+
+#[test]
+fn same_seed_same_run() {
+    let mut cfg = TrainConfig::default();
+    cfg.grpo.max_steps = 3;
+    cfg.eval.validation_tasks = 16;
+    let reward = avg_reward();
+    let a = train::train(&cfg, &reward, &TrainOptions::default()).unwrap();
+    let b = train::train(&cfg, &reward, &TrainOptions::default()).unwrap();
+    let key = |r: &train::TrainResult| {
+        r.metrics
+            .iter()
+            .map(|m| (m.reward_mean.to_bits(), m.loss.to_bits(), m.env_steps))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(key(&a), key(&b));
+    cfg.seed = 1;
+    let c = train::train(&cfg, &reward, &TrainOptions::default()).unwrap();
+    assert_ne!(key(&a), key(&c));
+}
+
+#[test]
+fn a_past_deadline_times_out() {
+    let opts = TrainOptions {
+        deadline: Some(std::time::Instant::now()),
+        ..TrainOptions::default()
+    };
+    let err = train::train(&TrainConfig::default(), &avg_reward(), &opts).unwrap_err();
+    assert!(
+        matches!(err, TrainError::TimedOut { iteration: 1, .. }),
+        "{err}"
+    );
+}
+
+fn derl(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_derl"))
+        .args(args)
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .output()
+        .expect("runs derl")
+}
+
+#[test]
+fn cli_writes_a_run_directory_and_evaluates_it() {
+    let dir = std::env::temp_dir().join(format!("derl-cli-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(
+        &cfg,
+        "[grpo]\nmax_steps = 2\n[eval]\nvalidation_tasks = 8\ntest_tasks = 8\n",
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let o = derl(&[
+        "train",
+        "--env",
+        "household",
+        "--reward",
+        "examples/household/progress.drl",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--seed",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "config.toml",
+        "reward.drl",
+        "metrics.jsonl",
+        "summary.json",
+        "policy/policy.safetensors",
+        "policy/policy.json",
+    ] {
+        assert!(out.join(f).exists(), "missing {f}");
+    }
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    assert_eq!(metrics.lines().count(), 2);
+    let first: serde_json::Value = serde_json::from_str(metrics.lines().next().unwrap()).unwrap();
+    for k in [
+        "reward_mean",
+        "reward_std",
+        "success_rate",
+        "kl",
+        "clip_fraction",
+        "entropy",
+        "seconds",
+    ] {
+        assert!(first.get(k).is_some(), "metrics lack {k}");
+    }
+    assert!(first["primitives"].get("steps_used").is_some());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let splits: Vec<&str> = summary["tests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["split"].as_str().unwrap())
+        .collect();
+    assert_eq!(splits, ["L0", "L1", "L2"]);
+    let resolved: TrainConfig =
+        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(resolved.seed, 4);
+
+    let o = derl(&[
+        "eval",
+        "--policy",
+        out.to_str().unwrap(),
+        "--split",
+        "L2",
+        "--tasks",
+        "8",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let score: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(score["split"], "L2");
+
+    // A second train into the same directory is refused.
+    let o = derl(&[
+        "train",
+        "--reward",
+        "examples/household/outcome.drl",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn cli_errors_name_the_problem() {
+    let dir = std::env::temp_dir().join(format!("derl-cli-err-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[grpo]\nnum_generation = 4\n").unwrap();
+    let out = dir.join("run");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec![
+                "train",
+                "--reward",
+                "examples/household/progress.drl",
+                "--config",
+                bad.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            "num_generation",
+        ),
+        (
+            vec![
+                "train",
+                "--reward",
+                "no/such.drl",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            "no/such.drl",
+        ),
+        (
+            vec![
+                "train",
+                "--env",
+                "alfworld",
+                "--reward",
+                "examples/household/progress.drl",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            "household",
+        ),
+        (
+            vec!["eval", "--policy", dir.to_str().unwrap(), "--split", "L0"],
+            "policy.json",
+        ),
+        (
+            vec!["eval", "--policy", dir.to_str().unwrap(), "--split", "L9"],
+            "L9",
+        ),
+    ];
+    for (args, needle) in cases {
+        let o = derl(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert_eq!(
+            o.status.code(),
+            Some(if needle == "L9" { 2 } else { 1 }),
+            "{args:?}: {err}"
+        );
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    let bad_reward = dir.join("bad.drl");
+    std::fs::write(&bad_reward, "use household;\nreward sucess;\n").unwrap();
+    let o = derl(&[
+        "train",
+        "--reward",
+        bad_reward.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("sucess"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_non_finite_reward_stops_the_run_naming_the_iteration() {
+    use derl_runtime::reward::FnScorer;
+    let calls = std::sync::atomic::AtomicUsize::new(0);
+    // Finite on the first iteration, NaN from the second on.
+    let scorer = FnScorer::new(&["success"], &[], move |b, i| {
+        let n = calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if n >= b.len() {
+            f64::NAN
+        } else {
+            b.primitives()[0][i]
+        }
+    });
+    let reward = Reward::new("nan-after-one", std::sync::Arc::new(scorer));
+    let mut cfg = TrainConfig::default();
+    cfg.grpo.max_steps = 3;
+    let err = train::train(&cfg, &reward, &TrainOptions::default()).unwrap_err();
+    assert!(
+        matches!(err, TrainError::NonFinite { iteration: 2, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().starts_with("iteration 2:"), "{err}");
+}
