@@ -20,7 +20,7 @@
 //! ```
 //! use derl::automaton::{Automaton, VocabConfig};
 //! use derl::generate::Rng;
-//! let a = Automaton::for_domain("paper_math", &VocabConfig::default()).unwrap();
+//! let a = Automaton::for_domain("paper_math", &VocabConfig::default(), Semantics::Domain).unwrap();
 //! let ids = a.sample(&mut Rng::new(7), 16);
 //! let text = a.vocab().detokenize(&ids);
 //! assert!(ids.len() <= 17); // 16 tokens + EOS
@@ -49,8 +49,34 @@ pub enum Semantics {
     /// Grammar plus names and numbers in their place: signals only as a
     /// reduction's first argument, primitives everywhere else, `frac(a, b)`
     /// bounds with `0 <= a <= b <= 1`, `pow` exponents from the exponent
-    /// palette. Every sample then also resolves.
+    /// palette. Every sample then also resolves, and every formula the
+    /// resolver accepts (with its numbers in the palette) stays reachable.
     Domain,
+    /// `Domain`, plus a conservative guard so samples also pass the interval
+    /// checker: a divisor is a single positive leaf (a positive constant or a
+    /// primitive declared `> 0`), `log(...)`/`sqrt(...)` take a single
+    /// positive/non-negative leaf, `pow` exponents are positive integers. It
+    /// trades reachable formulas for checker-valid ones (measured share in
+    /// docs/automaton.md).
+    Safe,
+}
+
+/// The safe layer's look-behind: what the last tokens oblige the next to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Guard {
+    None,
+    /// After `/`: a positive leaf.
+    Pos,
+    /// After `log`: `(`, then a positive leaf, then `)`.
+    ParenPos,
+    /// After `sqrt`: `(`, then a non-negative leaf, then `)`.
+    ParenNonneg,
+    /// After `log(`: a positive leaf, then `)`.
+    PosClose,
+    /// After `sqrt(`: a non-negative leaf, then `)`.
+    NonnegClose,
+    /// After `log(x` / `sqrt(x`: `)`.
+    Close,
 }
 
 /// What may fill one terminal position.
@@ -68,6 +94,10 @@ enum Class {
     FracLo,
     /// `frac`'s upper bound: a constant in `[last number, 1]` (dynamic).
     FracHi,
+    /// Safe `pow` exponents: positive whole numbers of the exponent palette.
+    PosIntExponent,
+    /// Nothing (a position the safe layer closes).
+    Never,
 }
 
 /// One way to consume the next token from a node.
@@ -182,6 +212,7 @@ pub struct State {
     remaining: u32,
     used: u32,
     last_number: TokenId,
+    guard: Guard,
     finished: bool,
 }
 
@@ -212,6 +243,7 @@ impl State {
         self.remaining = other.remaining;
         self.used = other.used;
         self.last_number = other.last_number;
+        self.guard = other.guard;
         self.finished = other.finished;
     }
 }
@@ -234,14 +266,23 @@ pub struct Automaton {
     pushes: Vec<NodeId>,
     exit_only: Vec<bool>,
     start_node: NodeId,
+    safe: bool,
+    /// Safe layer: positive leaves, non-negative leaves, `)`.
+    pos_leaf: Vec<u64>,
+    nonneg_leaf: Vec<u64>,
+    rparen: Vec<u64>,
 }
 
 impl Automaton {
     /// The automaton of `grammar/reward.pest` for a stdlib domain.
-    pub fn for_domain(domain: &str, config: &VocabConfig) -> Option<Automaton> {
+    pub fn for_domain(
+        domain: &str,
+        config: &VocabConfig,
+        semantics: Semantics,
+    ) -> Option<Automaton> {
         let g = Grammar::reward();
         let v = Vocab::for_domain(&g, domain, config)?;
-        Some(Automaton::new(g, v, Semantics::Domain))
+        Some(Automaton::new(g, v, semantics))
     }
 
     /// Precomputes the tables for `vocab` over `grammar`.
@@ -258,6 +299,10 @@ impl Automaton {
             shifts: Vec::new(),
             pushes: Vec::new(),
             exit_only: Vec::new(),
+            safe: semantics == Semantics::Safe,
+            pos_leaf: vec![0; words],
+            nonneg_leaf: vec![0; words],
+            rparen: vec![0; words],
             grammar,
             vocab,
         };
@@ -281,14 +326,16 @@ impl Automaton {
             (Semantics::Syntax, TokenKind::Number) => Class::AnyNumber,
             // The semantic layer knows rules by name; a renamed rule falls
             // back to the plain class and the resolver tests catch it.
-            (Semantics::Domain, TokenKind::Ident) if rule == "reduction" => Class::Signal,
-            (Semantics::Domain, TokenKind::Ident) => Class::Primitive,
-            (Semantics::Domain, TokenKind::Number) => match rule {
+            (_, TokenKind::Ident) if rule == "reduction" => Class::Signal,
+            (_, TokenKind::Ident) => Class::Primitive,
+            (_, TokenKind::Number) => match rule {
                 "window" if occ == 0 => Class::FracLo,
                 "window" => Class::FracHi,
+                "exponent" if semantics == Semantics::Safe => Class::PosIntExponent,
                 "exponent" => Class::Exponent,
                 _ => Class::Constant,
             },
+            (Semantics::Safe, TokenKind::Minus) if rule == "exponent" => Class::Never,
             (_, k) => Class::Fixed(k),
         }
     }
@@ -303,6 +350,11 @@ impl Automaton {
             Class::Signal => matches!(e, Entry::Signal(_)),
             Class::Constant => matches!(e, Entry::Number { constant: true, .. }),
             Class::Exponent => matches!(e, Entry::Number { exponent: true, .. }),
+            Class::PosIntExponent => matches!(
+                e,
+                Entry::Number { exponent: true, value, .. } if *value >= 1.0 && value.fract() == 0.0
+            ),
+            Class::Never => false,
             // FracHi's static mask is its widest case (used for availability).
             Class::FracLo | Class::FracHi => matches!(
                 e,
@@ -351,6 +403,48 @@ impl Automaton {
                                 1 << (hi as usize % 64);
                         }
                     }
+                }
+            }
+        }
+        if self.safe {
+            for id in 0..self.vocab.len() as TokenId {
+                let (pos, nonneg) = match self.vocab.entry(id) {
+                    Entry::Number {
+                        value,
+                        constant: true,
+                        ..
+                    } => (*value > 0.0, true),
+                    Entry::Primitive(_) => match self.vocab.range(id) {
+                        Some((lo, _)) => (lo > 0.0, lo >= 0.0),
+                        None => (false, false),
+                    },
+                    _ => (false, false),
+                };
+                let bit = 1u64 << (id as usize % 64);
+                if pos {
+                    self.pos_leaf[id as usize / 64] |= bit;
+                }
+                if nonneg {
+                    self.nonneg_leaf[id as usize / 64] |= bit;
+                }
+                if *self.vocab.entry(id) == Entry::Fixed(TokenKind::RParen) {
+                    self.rparen[id as usize / 64] |= bit;
+                }
+            }
+            // A guard with nothing to offer would strand the sample: close
+            // the token that opens it instead.
+            let pos_empty = self.pos_leaf.iter().all(|&x| x == 0);
+            let nonneg_empty = self.nonneg_leaf.iter().all(|&x| x == 0);
+            for (r, &(_, class)) in self.classes.iter().enumerate() {
+                let closed = match class {
+                    Class::Fixed(TokenKind::Slash | TokenKind::Log) => pos_empty,
+                    Class::Fixed(TokenKind::Sqrt) => nonneg_empty,
+                    _ => false,
+                };
+                if closed {
+                    self.role_masks[r * w..(r + 1) * w]
+                        .iter_mut()
+                        .for_each(|x| *x = 0);
                 }
             }
         }
@@ -529,6 +623,7 @@ impl Automaton {
             remaining: budget.min(INF),
             used: 0,
             last_number: NO_NUMBER,
+            guard: Guard::None,
             finished: false,
         };
         s.buf.push(self.start_node);
@@ -573,6 +668,41 @@ impl Automaton {
         if s.finished {
             return;
         }
+        self.grammar_mask(s, mask);
+        if let Some(filter) = self.guard_filter(s.guard) {
+            for (m, f) in mask.words.iter_mut().zip(filter) {
+                *m &= f;
+            }
+        }
+    }
+
+    /// What the safe layer's guard lets through (`None`: everything).
+    fn guard_filter(&self, g: Guard) -> Option<&[u64]> {
+        match g {
+            Guard::None | Guard::ParenPos | Guard::ParenNonneg => None,
+            Guard::Pos | Guard::PosClose => Some(&self.pos_leaf),
+            Guard::NonnegClose => Some(&self.nonneg_leaf),
+            Guard::Close => Some(&self.rparen),
+        }
+    }
+
+    /// The guard after `kind` (the filter of the old guard already passed).
+    fn next_guard(&self, g: Guard, kind: TokenKind) -> Guard {
+        if !self.safe {
+            return Guard::None;
+        }
+        match (g, kind) {
+            (Guard::ParenPos, TokenKind::LParen) => Guard::PosClose,
+            (Guard::ParenNonneg, TokenKind::LParen) => Guard::NonnegClose,
+            (Guard::PosClose | Guard::NonnegClose, _) => Guard::Close,
+            (_, TokenKind::Slash) => Guard::Pos,
+            (_, TokenKind::Log) => Guard::ParenPos,
+            (_, TokenKind::Sqrt) => Guard::ParenNonneg,
+            _ => Guard::None,
+        }
+    }
+
+    fn grammar_mask(&self, s: &State, mask: &mut Mask) {
         for c in &s.cfgs {
             if c.cost == 0 {
                 mask.set(self.vocab.eos());
@@ -613,6 +743,11 @@ impl Automaton {
         };
         if s.finished || s.remaining == 0 {
             return Err(Rejected(id));
+        }
+        if let Some(f) = self.guard_filter(s.guard) {
+            if f[id as usize / 64] >> (id as usize % 64) & 1 == 0 {
+                return Err(Rejected(id));
+            }
         }
         s.next_buf.clear();
         s.next_cfgs.clear();
@@ -678,6 +813,7 @@ impl Automaton {
         if kind == TokenKind::Number {
             s.last_number = id;
         }
+        s.guard = self.next_guard(s.guard, kind);
         Ok(())
     }
 
@@ -732,7 +868,8 @@ mod tests {
 
     #[test]
     fn paper_formula_is_accepted() {
-        let a = Automaton::for_domain("paper_math", &VocabConfig::default()).unwrap();
+        let a = Automaton::for_domain("paper_math", &VocabConfig::default(), Semantics::Domain)
+            .unwrap();
         let ids = a.vocab().tokenize("0.4 * g1 + 0.2 * g2").unwrap();
         assert!(a.accepts(&ids, 64));
         assert!(!a.accepts(&ids, 6));

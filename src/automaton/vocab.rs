@@ -73,6 +73,8 @@ impl VocabConfig {
 pub struct Vocab {
     entries: Vec<Entry>,
     texts: Vec<String>,
+    /// Declared `[lo, hi]` of primitives, where known (the safe layer uses it).
+    ranges: Vec<Option<(f64, f64)>>,
 }
 
 impl Vocab {
@@ -150,14 +152,44 @@ impl Vocab {
                 Entry::Eos => "<eos>".to_string(),
             })
             .collect();
-        Vocab { entries, texts }
+        let ranges = vec![None; entries.len()];
+        Vocab {
+            entries,
+            texts,
+            ranges,
+        }
+    }
+
+    /// Records the declared ranges of primitives, `(name, lo, hi)`, so
+    /// [`Semantics::Safe`](super::Semantics::Safe) knows which are never 0.
+    pub fn with_ranges(mut self, ranges: &[(String, f64, f64)]) -> Vocab {
+        for (name, lo, hi) in ranges {
+            if let Some(i) = self
+                .entries
+                .iter()
+                .position(|e| matches!(e, Entry::Primitive(n) | Entry::Signal(n) if n == name))
+            {
+                self.ranges[i] = Some((*lo, *hi));
+            }
+        }
+        self
+    }
+
+    /// The declared range of entry `id`, when known.
+    pub fn range(&self, id: TokenId) -> Option<(f64, f64)> {
+        self.ranges[id as usize]
     }
 
     /// The vocabulary for a domain of the embedded stdlib (`household`,
     /// `paper_math`), loaded through the public compiler API.
     pub fn for_domain(grammar: &Grammar, domain: &str, config: &VocabConfig) -> Option<Vocab> {
-        let (d, _) = crate::generate::GenDomain::named(domain)?;
-        Some(Vocab::new(grammar, &d.primitives, &d.signals, config))
+        let (d, program) = crate::generate::GenDomain::named(domain)?;
+        let ranges: Vec<(String, f64, f64)> = program
+            .primitives()
+            .iter()
+            .map(|p| (p.name.clone(), p.range.lo, p.range.hi))
+            .collect();
+        Some(Vocab::new(grammar, &d.primitives, &d.signals, config).with_ranges(&ranges))
     }
 
     /// Number of entries, EOS included.

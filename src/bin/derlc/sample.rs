@@ -1,14 +1,107 @@
-//! `derlc sample` (placeholder until its issue lands).
+//! `derlc sample`: random formulas from the decoding automaton, to debug it and
+//! to show what the Meta-Optimizer's search space looks like.
+
+use std::path::PathBuf;
+
+use derl::automaton::{Automaton, Grammar, Semantics, Vocab, VocabConfig};
+use derl::generate::Rng;
+use derl::{Compiler, Options, SourceFile};
 
 /// Arguments of `derlc sample`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input file.
-    pub file: Option<std::path::PathBuf>,
+    /// The domain whose primitives and signals formulas use.
+    #[arg(long, value_name = "NAME")]
+    pub domain: String,
+    /// Directory searched for `DOMAIN.drl` before the embedded stdlib (repeatable).
+    #[arg(long, value_name = "DIR")]
+    pub stdlib: Vec<PathBuf>,
+    /// How many formulas.
+    #[arg(long, default_value_t = 20)]
+    pub n: usize,
+    /// Most tokens per formula (EOS not counted).
+    #[arg(long, default_value_t = 32)]
+    pub budget: u32,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The constant palette, comma-separated (default: 0, 0.1, ..., 1, 2).
+    #[arg(long, value_name = "X,Y,...", value_delimiter = ',')]
+    pub constants: Option<Vec<f64>>,
+    /// Also run the checker on each formula and print its verdict and range.
+    #[arg(long)]
+    pub check: bool,
 }
 
 /// Runs the subcommand; returns the exit code.
-pub fn run(_args: &Args) -> i32 {
-    eprintln!("derlc sample: not implemented yet");
-    2
+pub fn run(args: &Args) -> i32 {
+    let options = Options {
+        domain: Some(args.domain.clone()),
+        stdlib_dirs: args.stdlib.clone(),
+        ..Default::default()
+    };
+    let probe = derl::compile(
+        &SourceFile::new("<sample>", "0"),
+        &Options {
+            skip_check: true,
+            ..options.clone()
+        },
+    );
+    let Some(program) = probe.program else {
+        for d in &probe.diagnostics {
+            eprintln!("error: {}", d.message);
+        }
+        return 2;
+    };
+    let prims: Vec<String> = program
+        .primitives()
+        .iter()
+        .map(|p| p.name.clone())
+        .collect();
+    let sigs: Vec<String> = program.signals().iter().map(|s| s.name.clone()).collect();
+    let mut config = VocabConfig::default();
+    if let Some(c) = &args.constants {
+        config.constants = c.clone();
+    }
+    let grammar = Grammar::reward();
+    let vocab = Vocab::new(&grammar, &prims, &sigs, &config);
+    let automaton = Automaton::new(grammar, vocab, Semantics::Domain);
+    eprintln!(
+        "# domain {}: {} tokens in the vocabulary, budget {}",
+        args.domain,
+        automaton.vocab().len(),
+        args.budget
+    );
+    let compiler = Compiler::new(options);
+    let mut rng = Rng::new(args.seed);
+    let mut failed = 0;
+    for _ in 0..args.n {
+        let ids = automaton.sample(&mut rng, args.budget);
+        let text = automaton.vocab().detokenize(&ids);
+        if args.check {
+            let c = compiler.compile(&SourceFile::new("<sample>", text.clone()));
+            let verdict = if c.has_errors() {
+                failed += 1;
+                let codes: Vec<&str> = c
+                    .diagnostics
+                    .iter()
+                    .filter(|d| d.is_error())
+                    .map(|d| d.code)
+                    .collect();
+                format!("error {}", codes.join(","))
+            } else {
+                match c.range() {
+                    Some((lo, hi)) => format!("ok [{lo}, {hi}]"),
+                    None => "ok".to_string(),
+                }
+            };
+            println!("{text}\t# {} tokens, {verdict}", ids.len() - 1);
+        } else {
+            println!("{text}");
+        }
+    }
+    if args.check {
+        eprintln!("# {} of {} pass the checker", args.n - failed, args.n);
+    }
+    0
 }

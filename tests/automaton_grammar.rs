@@ -1,0 +1,128 @@
+//! The automaton follows `grammar/reward.pest`: edits to a copy of the grammar
+//! change what it accepts, and the places where PEG and CFG could read the
+//! grammar differently are exactly the ones docs/automaton.md argues about.
+
+use std::sync::Arc;
+
+use derl::automaton::{
+    Automaton, Grammar, GrammarError, REWARD_GRAMMAR, START_RULE, Semantics, Vocab, VocabConfig,
+};
+use derl::syntax::token::TokenKind;
+
+fn automaton(g: Grammar) -> Automaton {
+    let g = Arc::new(g);
+    let names: Vec<String> = ["g1", "g2"].iter().map(|s| s.to_string()).collect();
+    let v = Vocab::new(&g, &names, &["s".to_string()], &VocabConfig::default());
+    Automaton::new(g, v, Semantics::Domain)
+}
+
+fn accepts(a: &Automaton, text: &str) -> bool {
+    match a.vocab().tokenize(text) {
+        Some(ids) => a.accepts(&ids, 64),
+        None => false, // a token the vocabulary lacks
+    }
+}
+
+#[test]
+fn removing_an_operator_and_a_function_from_a_copy() {
+    let full = automaton(Grammar::from_pest(REWARD_GRAMMAR, START_RULE).unwrap());
+    assert!(accepts(&full, "(g1 + g2) / sqrt(g2)"));
+    assert!(full.vocab().lookup(TokenKind::Slash, "/").is_some());
+
+    let edited = REWARD_GRAMMAR
+        .replace(
+            "product = { unary ~ ((star | slash) ~ unary)* }",
+            "product = { unary ~ (star ~ unary)* }",
+        )
+        .replace("| kw_sqrt ", "");
+    assert_ne!(edited, REWARD_GRAMMAR, "the edit must apply");
+    let cut = automaton(Grammar::from_pest(&edited, START_RULE).unwrap());
+    assert!(accepts(&cut, "(g1 + g2) * tanh(g2)"));
+    assert!(!accepts(&cut, "(g1 + g2) / g2"));
+    assert!(!accepts(&cut, "sqrt(g2)"));
+    // The vocabulary follows too: no token for what the grammar lost.
+    assert!(cut.vocab().lookup(TokenKind::Slash, "/").is_none());
+    assert!(cut.vocab().lookup(TokenKind::Sqrt, "sqrt").is_none());
+}
+
+#[test]
+fn adding_an_alternative_to_a_copy() {
+    // Let `if` conditions use `xor` ... no such token; instead allow a bare
+    // comparison chain `a < b < c` by making `comparison` repeat.
+    let edited = REWARD_GRAMMAR.replace(
+        "comparison = { sum ~ cmp_op ~ sum }",
+        "comparison = { sum ~ (cmp_op ~ sum)+ }",
+    );
+    assert_ne!(edited, REWARD_GRAMMAR);
+    let before = automaton(Grammar::reward().as_ref().clone());
+    let after = automaton(Grammar::from_pest(&edited, START_RULE).unwrap());
+    let f = "if g1 < g2 < 1 then g1 else g2";
+    assert!(!accepts(&before, f));
+    assert!(accepts(&after, f));
+}
+
+#[test]
+fn predicates_outside_token_rules_are_refused() {
+    let edited = REWARD_GRAMMAR.replace(
+        "unary   = { minus* ~ atom }",
+        "unary   = { minus* ~ !kw_if ~ atom }",
+    );
+    assert_ne!(edited, REWARD_GRAMMAR);
+    match Grammar::from_pest(&edited, START_RULE) {
+        Err(GrammarError::NotContextFree { rule, .. }) => assert_eq!(rule, "unary"),
+        other => panic!("expected NotContextFree, got {other:?}"),
+    }
+}
+
+#[test]
+fn peg_and_cfg_can_differ_only_where_documented() {
+    // LL(1) conflicts of the CFG reading. Everywhere else the PEG's ordered
+    // choice and greedy repetition make the only choice a CFG parser could.
+    // These two are argued in docs/automaton.md and exercised by
+    // `automaton_and_pest_agree_on_mutated_samples`.
+    let mut found: Vec<(String, bool, Vec<Option<TokenKind>>)> = Grammar::reward()
+        .peg_conflicts()
+        .into_iter()
+        .map(|c| (c.rule, c.greedy, c.overlap))
+        .collect();
+    found.sort_by(|a, b| a.0.cmp(&b.0));
+    assert_eq!(
+        found,
+        vec![
+            // `min(`/`max(`: reduction or call, decided by the next tokens.
+            (
+                "atom".to_string(),
+                false,
+                vec![Some(TokenKind::Min), Some(TokenKind::Max)]
+            ),
+            // `(` in a condition: a parenthesised sum or a parenthesised condition.
+            (
+                "cond_atom".to_string(),
+                false,
+                vec![Some(TokenKind::LParen)]
+            ),
+        ]
+    );
+}
+
+#[test]
+fn terminals_are_the_expression_tokens() {
+    let t = Grammar::reward().terminals();
+    for k in [
+        TokenKind::Ident,
+        TokenKind::Number,
+        TokenKind::Frac,
+        TokenKind::Not,
+        TokenKind::Ne,
+    ] {
+        assert!(t.contains(&k), "{k:?}");
+    }
+    for k in [
+        TokenKind::Let,
+        TokenKind::Semi,
+        TokenKind::Use,
+        TokenKind::LBracket,
+    ] {
+        assert!(!t.contains(&k), "{k:?} is not part of an expression");
+    }
+}
