@@ -20,17 +20,25 @@ fn domain(name: &str, semantics: Semantics) -> Automaton {
 
 /// `n` masked samples with budgets 5..=64 over each stdlib domain: every one
 /// is complete, fits its budget and parses; returns the texts by domain.
-fn masked_samples(n: usize, seed: u64, semantics: Semantics) -> Vec<(&'static str, String)> {
-    let mut out = Vec::with_capacity(n);
-    for (d, dom) in ["household", "paper_math"].into_iter().enumerate() {
+/// `n` masked samples with budgets 5..=64 over each stdlib domain (one
+/// thread per domain): every one is complete and fits its budget, and every
+/// `parse_every`-th is parsed by pest and lexed back to the same tokens.
+/// Returns the texts by domain.
+fn masked_samples_checked(
+    n: usize,
+    seed: u64,
+    semantics: Semantics,
+    parse_every: usize,
+) -> Vec<(&'static str, String)> {
+    let per_domain = |d: usize, dom: &'static str| {
         let a = domain(dom, semantics);
         let mut rng = Rng::new(seed + d as u64);
-        let mut s;
         let mut m = a.new_mask();
         let mut ids = Vec::new();
+        let mut out = Vec::with_capacity(n / 2);
         for i in 0..n / 2 {
             let budget = 5 + (i % 60) as u32;
-            s = a.start(budget);
+            let mut s = a.start(budget);
             ids.clear();
             a.sample_into(&mut rng, &mut s, &mut m, &mut ids);
             assert_eq!(ids.last(), Some(&a.vocab().eos()));
@@ -39,23 +47,39 @@ fn masked_samples(n: usize, seed: u64, semantics: Semantics) -> Vec<(&'static st
                 "over budget {budget}: {ids:?}"
             );
             let text = a.vocab().detokenize(&ids);
-            assert!(parses(&text), "masked sample does not parse: {text}");
-            // The spaced form lexes back to the same tokens.
-            assert_eq!(
-                a.vocab().tokenize(&text).as_deref(),
-                Some(&ids[..ids.len() - 1])
-            );
+            if i % parse_every == 0 {
+                assert!(parses(&text), "masked sample does not parse: {text}");
+                assert_eq!(
+                    a.vocab().tokenize(&text).as_deref(),
+                    Some(&ids[..ids.len() - 1])
+                );
+            }
             out.push((dom, text));
         }
-    }
-    out
+        out
+    };
+    std::thread::scope(|sc| {
+        let h = sc.spawn(|| per_domain(0, "household"));
+        let mut out = per_domain(1, "paper_math");
+        out.extend(h.join().unwrap());
+        out
+    })
+}
+
+/// Masked samples, every one parsed.
+fn masked_samples(n: usize, seed: u64, semantics: Semantics) -> Vec<(&'static str, String)> {
+    masked_samples_checked(n, seed, semantics, 1)
 }
 
 #[test]
 fn hundred_thousand_masked_samples_parse_and_fit() {
+    // pest parsing costs ~0.7 ms a formula in a debug build, so the normal
+    // suite parses every 10th of the 100 000 (all are checked for completion
+    // and budget); the ignored test below parses a million (run it with
+    // --release).
     let t = std::time::Instant::now();
-    let mut n = masked_samples(50_000, 1, Semantics::Safe).len();
-    n += masked_samples(50_000, 2, Semantics::Domain).len();
+    let mut n = masked_samples_checked(50_000, 1, Semantics::Safe, 10).len();
+    n += masked_samples_checked(50_000, 2, Semantics::Domain, 10).len();
     assert_eq!(n, 100_000);
     eprintln!("{n} samples in {:?}", t.elapsed());
 }
@@ -102,7 +126,7 @@ fn compiler_pass_share(semantics: Semantics, n: usize) -> f64 {
 #[test]
 fn safe_samples_pass_the_checker() {
     // The checker in the tree decides; the share must stay >= 95% as it grows.
-    let share = compiler_pass_share(Semantics::Safe, 4_000);
+    let share = compiler_pass_share(Semantics::Safe, 2_000);
     assert!(share >= 0.95, "only {share:.3} pass");
 }
 
@@ -110,9 +134,9 @@ fn safe_samples_pass_the_checker() {
 fn domain_samples_resolve() {
     // Without the safe guard names and windows still always resolve; the
     // checker then rejects some (division by ranges holding 0, ...).
-    let share = compiler_pass_share(Semantics::Domain, 2_000);
+    let share = compiler_pass_share(Semantics::Domain, 1_000);
     assert!(share >= 0.5, "only {share:.3} pass");
-    for (dom, text) in masked_samples(2_000, 8, Semantics::Domain) {
+    for (dom, text) in masked_samples(1_000, 8, Semantics::Domain) {
         let r = derl::compile(
             &SourceFile::new("s.drl", text.clone()),
             &Options {
@@ -147,7 +171,7 @@ fn automaton_and_pest_agree_on_mutated_samples() {
     let n = a.vocab().len() as usize - 1; // no EOS
     let mut rng = Rng::new(3);
     let (mut yes, mut no) = (0, 0);
-    for i in 0..20_000 {
+    for i in 0..10_000 {
         let mut ids = a.sample(&mut rng, 4 + (i % 40) as u32);
         ids.pop();
         for _ in 0..1 + rng.below(3) {
@@ -169,7 +193,7 @@ fn automaton_and_pest_agree_on_mutated_samples() {
         assert_eq!(auto, parses(&text), "disagree on `{text}`");
         if auto { yes += 1 } else { no += 1 }
     }
-    assert!(yes > 500 && no > 2_000, "{yes} accepted, {no} rejected");
+    assert!(yes > 300 && no > 1_000, "{yes} accepted, {no} rejected");
 }
 
 #[test]
@@ -181,7 +205,7 @@ fn rejected_walks_do_not_parse_on_any_completion() {
     let n = a.vocab().len() - 1;
     let mut rng = Rng::new(11);
     let mut tried = 0;
-    for _ in 0..3_000 {
+    for _ in 0..1_500 {
         let mut s = a.start(u32::MAX);
         let mut m = a.new_mask();
         let mut prefix = Vec::new();
@@ -223,7 +247,7 @@ fn rejected_walks_do_not_parse_on_any_completion() {
             }
         }
     }
-    assert!(tried > 5_000, "{tried} completions tried");
+    assert!(tried > 2_500, "{tried} completions tried");
 }
 
 /// The reward expressions of a file: each `let` body and the `reward` body

@@ -53,9 +53,10 @@ pub enum Semantics {
     /// resolver accepts (with its numbers in the palette) stays reachable.
     Domain,
     /// `Domain`, plus a conservative guard so samples also pass the interval
-    /// checker: a divisor is a single positive leaf (a positive constant or a
-    /// primitive declared `> 0`), `log(...)`/`sqrt(...)` take a single
-    /// positive/non-negative leaf, `pow` exponents are positive integers. It
+    /// checker: a divisor is a single leaf `>= 0.01` (a constant, or a primitive
+    /// declared so), `log(...)`/`sqrt(...)` take a single
+    /// positive/non-negative leaf, `exp(...)` a single leaf of magnitude at
+    /// most 50, `pow` exponents are positive integers. It
     /// trades reachable formulas for checker-valid ones (measured share in
     /// docs/automaton.md).
     Safe,
@@ -65,7 +66,7 @@ pub enum Semantics {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Guard {
     None,
-    /// After `/`: a positive leaf.
+    /// After `/`: a leaf `>= 0.01` (so quotients stay below ~1e6).
     Pos,
     /// After `log`: `(`, then a positive leaf, then `)`.
     ParenPos,
@@ -75,7 +76,11 @@ enum Guard {
     PosClose,
     /// After `sqrt(`: a non-negative leaf, then `)`.
     NonnegClose,
-    /// After `log(x` / `sqrt(x`: `)`.
+    /// After `exp`: `(`, then a small leaf (|x| <= 50), then `)`.
+    ParenSmall,
+    /// After `exp(`: a small leaf, then `)`.
+    SmallClose,
+    /// After `log(x` / `sqrt(x` / `exp(x`: `)`.
     Close,
 }
 
@@ -270,6 +275,7 @@ pub struct Automaton {
     /// Safe layer: positive leaves, non-negative leaves, `)`.
     pos_leaf: Vec<u64>,
     nonneg_leaf: Vec<u64>,
+    small_leaf: Vec<u64>,
     rparen: Vec<u64>,
 }
 
@@ -302,6 +308,7 @@ impl Automaton {
             safe: semantics == Semantics::Safe,
             pos_leaf: vec![0; words],
             nonneg_leaf: vec![0; words],
+            small_leaf: vec![0; words],
             rparen: vec![0; words],
             grammar,
             vocab,
@@ -408,17 +415,17 @@ impl Automaton {
         }
         if self.safe {
             for id in 0..self.vocab.len() as TokenId {
-                let (pos, nonneg) = match self.vocab.entry(id) {
+                let (pos, nonneg, small) = match self.vocab.entry(id) {
                     Entry::Number {
                         value,
                         constant: true,
                         ..
-                    } => (*value > 0.0, true),
+                    } => (*value >= 0.01, true, *value <= 50.0),
                     Entry::Primitive(_) => match self.vocab.range(id) {
-                        Some((lo, _)) => (lo > 0.0, lo >= 0.0),
-                        None => (false, false),
+                        Some((lo, hi)) => (lo >= 0.01, lo >= 0.0, lo >= -50.0 && hi <= 50.0),
+                        None => (false, false, false),
                     },
-                    _ => (false, false),
+                    _ => (false, false, false),
                 };
                 let bit = 1u64 << (id as usize % 64);
                 if pos {
@@ -426,6 +433,9 @@ impl Automaton {
                 }
                 if nonneg {
                     self.nonneg_leaf[id as usize / 64] |= bit;
+                }
+                if small {
+                    self.small_leaf[id as usize / 64] |= bit;
                 }
                 if *self.vocab.entry(id) == Entry::Fixed(TokenKind::RParen) {
                     self.rparen[id as usize / 64] |= bit;
@@ -435,10 +445,12 @@ impl Automaton {
             // the token that opens it instead.
             let pos_empty = self.pos_leaf.iter().all(|&x| x == 0);
             let nonneg_empty = self.nonneg_leaf.iter().all(|&x| x == 0);
+            let small_empty = self.small_leaf.iter().all(|&x| x == 0);
             for (r, &(_, class)) in self.classes.iter().enumerate() {
                 let closed = match class {
                     Class::Fixed(TokenKind::Slash | TokenKind::Log) => pos_empty,
                     Class::Fixed(TokenKind::Sqrt) => nonneg_empty,
+                    Class::Fixed(TokenKind::Exp) => small_empty,
                     _ => false,
                 };
                 if closed {
@@ -679,7 +691,8 @@ impl Automaton {
     /// What the safe layer's guard lets through (`None`: everything).
     fn guard_filter(&self, g: Guard) -> Option<&[u64]> {
         match g {
-            Guard::None | Guard::ParenPos | Guard::ParenNonneg => None,
+            Guard::None | Guard::ParenPos | Guard::ParenNonneg | Guard::ParenSmall => None,
+            Guard::SmallClose => Some(&self.small_leaf),
             Guard::Pos | Guard::PosClose => Some(&self.pos_leaf),
             Guard::NonnegClose => Some(&self.nonneg_leaf),
             Guard::Close => Some(&self.rparen),
@@ -694,7 +707,9 @@ impl Automaton {
         match (g, kind) {
             (Guard::ParenPos, TokenKind::LParen) => Guard::PosClose,
             (Guard::ParenNonneg, TokenKind::LParen) => Guard::NonnegClose,
-            (Guard::PosClose | Guard::NonnegClose, _) => Guard::Close,
+            (Guard::ParenSmall, TokenKind::LParen) => Guard::SmallClose,
+            (Guard::PosClose | Guard::NonnegClose | Guard::SmallClose, _) => Guard::Close,
+            (_, TokenKind::Exp) => Guard::ParenSmall,
             (_, TokenKind::Slash) => Guard::Pos,
             (_, TokenKind::Log) => Guard::ParenPos,
             (_, TokenKind::Sqrt) => Guard::ParenNonneg,
