@@ -93,13 +93,11 @@ pub fn available(dirs: &[PathBuf]) -> Vec<String> {
         if let Ok(entries) = std::fs::read_dir(dir) {
             for e in entries.flatten() {
                 let p = e.path();
-                if p.extension().is_some_and(|x| x == "drl") {
-                    if let Some(stem) = p.file_stem().and_then(|s| s.to_str()) {
-                        if is_plain_name(stem) {
+                if p.extension().is_some_and(|x| x == "drl")
+                    && let Some(stem) = p.file_stem().and_then(|s| s.to_str())
+                        && is_plain_name(stem) {
                             names.push(stem.to_string());
                         }
-                    }
-                }
             }
         }
     }

@@ -258,11 +258,10 @@ impl Compiler {
             uses.push((d.clone(), None));
         }
         for item in &module.items {
-            if let ItemKind::Use(n) = &item.kind {
-                if !uses.iter().any(|(u, _)| *u == n.text) {
+            if let ItemKind::Use(n) = &item.kind
+                && !uses.iter().any(|(u, _)| *u == n.text) {
                     uses.push((n.text.clone(), Some(n.span)));
                 }
-            }
         }
         let mut scope = resolve::Scope::default();
         for (name, span) in &uses {

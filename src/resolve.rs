@@ -122,8 +122,8 @@ impl Scope {
         match d.kind {
             DeclKind::Primitive | DeclKind::OutcomePrimitive => {
                 let outcome = d.kind == DeclKind::OutcomePrimitive;
-                if outcome {
-                    if let Some(prev) = self.primitives.iter().find(|p| p.outcome) {
+                if outcome
+                    && let Some(prev) = self.primitives.iter().find(|p| p.outcome) {
                         diags.push(
                             Diagnostic::error(
                                 "duplicate-outcome",
@@ -138,7 +138,6 @@ impl Scope {
                         );
                         return;
                     }
-                }
                 self.primitives.push(Primitive {
                     name: name.text.clone(),
                     range,
@@ -370,14 +369,13 @@ pub fn lower(module: &Module, scope: &Scope, diags: &mut Vec<Diagnostic>) -> Opt
         kept.push(Node { op, span: n.span });
     }
     for li in lets {
-        if let Some(n) = li.node {
-            if reachable[n.index()] {
+        if let Some(n) = li.node
+            && reachable[n.index()] {
                 bindings.push(Binding {
                     name: li.name.text,
                     node: NodeId(new_id[n.index()]),
                 });
             }
-        }
     }
     let root = NodeId(new_id[root.index()]);
     Some(Program::new(
@@ -512,8 +510,8 @@ impl Lowerer<'_> {
                 }
                 ExprKind::Reduce { op, signal, window } => match self.reduction_signal(signal) {
                     Some(s) => {
-                        if let Window::Frac(a, b) = window {
-                            if !(0.0 <= *a && a <= b && *b <= 1.0) {
+                        if let Window::Frac(a, b) = window
+                            && !(0.0 <= *a && a <= b && *b <= 1.0) {
                                 self.diags.push(
                                         Diagnostic::error(
                                             "bad-window",
@@ -525,7 +523,6 @@ impl Lowerer<'_> {
                                 ok = false;
                                 continue;
                             }
-                        }
                         self.push(
                             Op::Reduce {
                                 op: *op,
@@ -570,9 +567,7 @@ impl Lowerer<'_> {
     fn name(&mut self, n: &Name) -> Option<NodeId> {
         if let Some(&i) = self.let_names.get(&n.text) {
             self.lets[i].used = true;
-            if self.lets[i].node.is_none() {
-                return None; // its definition had an error, already reported
-            }
+            self.lets[i].node?;
             return self.lets[i].node;
         }
         match self.scope.lookup(&n.text) {

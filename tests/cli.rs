@@ -19,7 +19,7 @@ fn temp(name: &str, text: &str) -> PathBuf {
     p
 }
 
-fn s(p: &PathBuf) -> &str {
+fn s(p: &std::path::Path) -> &str {
     p.to_str().unwrap()
 }
 

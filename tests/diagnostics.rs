@@ -12,7 +12,10 @@ fn render(path: &std::path::Path) -> String {
         .and_then(|l| l.strip_prefix("// domain: "))
         .filter(|d| *d != "none")
         .map(str::to_string);
-    let options = Options { domain, ..Default::default() };
+    let options = Options {
+        domain,
+        ..Default::default()
+    };
     let c = compile(&SourceFile::new(name.clone(), text), &options);
     assert!(!c.diagnostics.is_empty(), "{name} should have diagnostics");
     let mut out = String::new();
@@ -39,7 +42,9 @@ fn every_broken_file_is_rejected_with_a_stable_code() {
         let c = compile(&SourceFile::new("x.drl", text), &Options::default());
         for d in &c.diagnostics {
             assert!(
-                d.code.chars().all(|ch| ch.is_ascii_lowercase() || ch == '-'),
+                d.code
+                    .chars()
+                    .all(|ch| ch.is_ascii_lowercase() || ch == '-'),
                 "{}: code {:?} is not kebab-case",
                 path.display(),
                 d.code
@@ -47,8 +52,21 @@ fn every_broken_file_is_rejected_with_a_stable_code() {
             codes.insert(d.code);
         }
     }
-    for required in ["syntax", "unknown-name", "unused-let", "signal-outside-reduction", "unknown-domain"] {
-        assert!(codes.contains(required), "no corpus file shows `{required}`");
+    for required in [
+        "syntax",
+        "unknown-name",
+        "unused-let",
+        "signal-outside-reduction",
+        "unknown-domain",
+    ] {
+        assert!(
+            codes.contains(required),
+            "no corpus file shows `{required}`"
+        );
     }
-    assert!(codes.len() >= 15, "only {} distinct codes: {codes:?}", codes.len());
+    assert!(
+        codes.len() >= 15,
+        "only {} distinct codes: {codes:?}",
+        codes.len()
+    );
 }

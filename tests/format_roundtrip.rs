@@ -43,8 +43,14 @@ fn associativity_is_kept() {
         ("-(a * b)", "-(a * b)\n"),
         ("- -a", "-(-a)\n"),
         ("2 * -a", "2 * -a\n"),
-        ("1 + (if a < b then 1 else 2)", "1 + (if a < b then 1 else 2)\n"),
-        ("if not (a < b or c < d) and e > f then 1 else 2", "if not (a < b or c < d) and e > f then 1 else 2\n"),
+        (
+            "1 + (if a < b then 1 else 2)",
+            "1 + (if a < b then 1 else 2)\n",
+        ),
+        (
+            "if not (a < b or c < d) and e > f then 1 else 2",
+            "if not (a < b or c < d) and e > f then 1 else 2\n",
+        ),
         ("  0.40*g1+.5E+1*g2  ", "0.4 * g1 + 5 * g2\n"),
     ] {
         assert_eq!(format_module(&tree(src)), want, "{src}");

@@ -17,17 +17,23 @@ fn vm() -> pest_vm::Vm {
 /// True when `rule` matches all of `text`.
 fn full_match(vm: &pest_vm::Vm, rule: &str, text: &str) -> bool {
     match vm.parse(rule, text) {
-        Ok(mut pairs) => pairs.next().is_some_and(|p| p.as_span().end() == text.len()),
+        Ok(mut pairs) => pairs
+            .next()
+            .is_some_and(|p| p.as_span().end() == text.len()),
         Err(_) => false,
     }
 }
 
 fn samples(kind: TokenKind) -> Vec<String> {
     match kind {
-        TokenKind::Ident => ["x", "g1", "_a", "success", "explore", "minimum", "if_", "Sum", "late2"]
+        TokenKind::Ident => [
+            "x", "g1", "_a", "success", "explore", "minimum", "if_", "Sum", "late2",
+        ]
+        .map(String::from)
+        .to_vec(),
+        TokenKind::Number => ["0", "0.4", ".5", "1e-6", "2.5E+3", "3.", "10", "1.e5"]
             .map(String::from)
             .to_vec(),
-        TokenKind::Number => ["0", "0.4", ".5", "1e-6", "2.5E+3", "3.", "10", "1.e5"].map(String::from).to_vec(),
         TokenKind::DocComment => vec!["/// doc".into(), "///".into()],
         TokenKind::ModuleDoc => vec!["//! m".into(), "//!".into()],
         k => vec![k.fixed_text().unwrap().to_string()],
@@ -42,7 +48,11 @@ fn every_token_kind_has_a_rule_and_agrees() {
             let toks = lex(&s).unwrap();
             assert_eq!(toks.len(), 1, "{s:?} lexes as {toks:?}");
             assert_eq!(toks[0].kind, kind, "{s:?}");
-            assert!(full_match(&vm, kind.rule_name(), &s), "rule {} rejects {s:?}", kind.rule_name());
+            assert!(
+                full_match(&vm, kind.rule_name(), &s),
+                "rule {} rejects {s:?}",
+                kind.rule_name()
+            );
             for other in TokenKind::ALL {
                 if other != kind {
                     assert!(
@@ -62,15 +72,22 @@ fn random_strings_agree() {
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig::with_cases(5000));
     runner
         .run(&"[a-z_0-9.eE+\\-*/<>=!(),;:\\[\\]]{1,6}", |s| {
-            let pest_kinds: Vec<TokenKind> =
-                TokenKind::ALL.into_iter().filter(|k| full_match(&vm, k.rule_name(), &s)).collect();
+            let pest_kinds: Vec<TokenKind> = TokenKind::ALL
+                .into_iter()
+                .filter(|k| full_match(&vm, k.rule_name(), &s))
+                .collect();
             let logos_kind = match lex(&s) {
                 Ok(t) if t.len() == 1 && t[0].span.end as usize == s.len() => Some(t[0].kind),
                 _ => None,
             };
             match logos_kind {
                 Some(k) => prop_assert_eq!(pest_kinds, vec![k], "{:?}", s),
-                None => prop_assert!(pest_kinds.is_empty(), "{:?}: pest {:?}, logos none", s, pest_kinds),
+                None => prop_assert!(
+                    pest_kinds.is_empty(),
+                    "{:?}: pest {:?}, logos none",
+                    s,
+                    pest_kinds
+                ),
             }
             Ok(())
         })

@@ -4,7 +4,10 @@
 use derl::{Options, SourceFile, compile};
 
 fn codes(text: &str) -> Vec<&'static str> {
-    let options = Options { domain: Some("paper_math".into()), ..Default::default() };
+    let options = Options {
+        domain: Some("paper_math".into()),
+        ..Default::default()
+    };
     compile(&SourceFile::new("big.drl", text), &options)
         .diagnostics
         .into_iter()
@@ -46,7 +49,11 @@ fn long_chains_and_prefix_runs() {
 fn within_limits_is_fine() {
     let text = format!("{}g1{}", "(".repeat(100), ")".repeat(100));
     assert!(codes(&text).is_empty(), "{:?}", codes(&text));
-    assert!(codes(&("g1 + ".repeat(500) + "g1")).iter().all(|c| *c != "limit"));
+    assert!(
+        codes(&("g1 + ".repeat(500) + "g1"))
+            .iter()
+            .all(|c| *c != "limit")
+    );
 }
 
 #[test]

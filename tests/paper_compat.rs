@@ -12,9 +12,17 @@ fn paper_formulas_match_python_bit_for_bit() {
     for line in data.lines() {
         let v: serde_json::Value = serde_json::from_str(line).unwrap();
         let formula = v["formula"].as_str().unwrap();
-        let inputs: Vec<f64> = v["inputs"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let inputs: Vec<f64> = v["inputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
         let bits = u64::from_str_radix(v["bits"].as_str().unwrap(), 16).unwrap();
-        let options = Options { domain: Some("paper_math".into()), ..Default::default() };
+        let options = Options {
+            domain: Some("paper_math".into()),
+            ..Default::default()
+        };
         let c = compile(&SourceFile::new("p.drl", formula), &options);
         assert!(!c.has_errors(), "{formula}: {:?}", c.diagnostics);
         let p = c.program.unwrap();
@@ -22,7 +30,12 @@ fn paper_formulas_match_python_bit_for_bit() {
         b.push(&inputs, &[]);
         let mut out = [0.0];
         derl::interp::score(&p, &b.view().unwrap(), &mut out).unwrap();
-        assert_eq!(out[0].to_bits(), bits, "{formula} at {inputs:?}: got {:?}", out[0]);
+        assert_eq!(
+            out[0].to_bits(),
+            bits,
+            "{formula} at {inputs:?}: got {:?}",
+            out[0]
+        );
         checked += 1;
     }
     assert!(checked >= 30);

@@ -12,9 +12,8 @@ use super::Span;
 /// One kind of token. Comments and whitespace are skipped, except doc comments,
 /// which are part of the syntax.
 #[derive(Logos, Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[logos(skip r"[ \t\r\n]+")]
-#[logos(skip(r"//([^/!\n][^\n]*)?", allow_greedy = true))]
-#[logos(skip(r"////[^\n]*", allow_greedy = true))]
+// Whitespace, `// comments` and `//// comments` (not `///` docs or `//!`).
+#[logos(skip(r"[ \t\r\n]+|//([^/!\n][^\n]*)?|////[^\n]*", allow_greedy = true))]
 pub enum TokenKind {
     /// A name: `[A-Za-z_][A-Za-z0-9_]*` that is not a keyword.
     #[regex(r"[A-Za-z_][A-Za-z0-9_]*")]
