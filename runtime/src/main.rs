@@ -16,6 +16,14 @@ use derl_runtime::train::{self, TrainError, TrainOptions};
 
 mod report;
 
+/// `println!` that ignores a closed stdout (`derl report ... | head` must not panic).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "derl",
@@ -162,7 +170,7 @@ fn run(cli: Cli) -> Result<()> {
                 Err(e) => return Err(e.into()),
             };
             let s = &result.summary;
-            println!(
+            say!(
                 "{}: seed {} validation {:.3}  {}  ({:.1} s wall, {} CPU, {:.0} env steps/s, scoring {:.2}% of the loop)",
                 s.reward,
                 s.seed,
@@ -179,7 +187,7 @@ fn run(cli: Cli) -> Result<()> {
                 s.env_steps_per_s,
                 100.0 * s.scoring_share
             );
-            println!("wrote {}", out.display());
+            say!("wrote {}", out.display());
             Ok(())
         }
         Command::Eval {
@@ -205,44 +213,46 @@ fn run(cli: Cli) -> Result<()> {
                 },
             )?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&score)?);
+                say!("{}", serde_json::to_string_pretty(&score)?);
             } else {
-                println!(
+                say!(
                     "{split}: success {:.3} over {} tasks (progress {:.3})",
-                    score.success, score.episodes, score.progress
+                    score.success,
+                    score.episodes,
+                    score.progress
                 );
                 for (t, s) in &score.by_task {
-                    println!("  {t:<20} {s:.3}");
+                    say!("  {t:<20} {s:.3}");
                 }
             }
             Ok(())
         }
         Command::Report { runs } => {
-            print!("{}", report::table(&runs)?);
+            say!("{}", report::table(&runs)?.trim_end());
             Ok(())
         }
         Command::Task { split, index } => {
             let task = household::generate(split, index);
             let mut ep = Episode::new(&task, MAX_HORIZON);
-            println!("{split} task {index}: {}", task.goal.text());
+            say!("{split} task {index}: {}", task.goal.text());
             let names: Vec<String> = task
                 .world
                 .receptacles
                 .iter()
                 .map(|r| household::world::RecName(r).to_string())
                 .collect();
-            println!("you see: {}", names.join(", "));
+            say!("you see: {}", names.join(", "));
             while !ep.done() {
                 let a = oracle::act(&ep);
                 let text = ep.world.action_text(a);
                 let s = ep.step(a);
-                println!(
+                say!(
                     "{:>3}. {text}{}",
                     ep.steps(),
                     if s.subgoal > 0.0 { "   [subgoal]" } else { "" }
                 );
             }
-            println!("success: {}", ep.success());
+            say!("success: {}", ep.success());
             Ok(())
         }
     }
