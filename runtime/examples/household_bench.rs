@@ -15,7 +15,9 @@ use rand_chacha::ChaCha8Rng;
 fn main() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut actions = Vec::new();
-    let tasks: Vec<_> = (0..2000).map(|i| household::generate(Split::Train, i)).collect();
+    let tasks: Vec<_> = (0..2000)
+        .map(|i| household::generate(Split::Train, i))
+        .collect();
 
     // Raw env: admissible list + step, random actions.
     let t = Instant::now();
@@ -59,7 +61,10 @@ fn main() {
         batch.end(&ep.primitives(), g as u32);
     }
     for name in ["outcome", "avg", "progress", "hack"] {
-        let path = format!("{}/../examples/household/{name}.drl", env!("CARGO_MANIFEST_DIR"));
+        let path = format!(
+            "{}/../examples/household/{name}.drl",
+            env!("CARGO_MANIFEST_DIR")
+        );
         let (reward, _) = Reward::load(std::path::Path::new(&path)).expect("baseline compiles");
         let map = reward.columns(&batch).expect("household columns");
         let mut out = Vec::new();
@@ -69,7 +74,11 @@ fn main() {
             reward.score(&batch, &map, &mut out).expect("scores");
         }
         let us = t.elapsed().as_secs_f64() / n as f64 * 1e6;
-        println!("score {name:8}: {us:.1} us per batch of {} trajectories / {} steps", batch.len(), batch.steps());
+        println!(
+            "score {name:8}: {us:.1} us per batch of {} trajectories / {} steps",
+            batch.len(),
+            batch.steps()
+        );
     }
 
     // Task statistics per split.
