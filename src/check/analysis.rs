@@ -260,7 +260,7 @@ impl<'p> Analyzer<'p> {
                         span,
                         "this can overflow to infinity",
                     )
-                    .with_label(format!("can overflow: bounded only by {}", show(r)))
+                    .with_label("the result can exceed the largest f64 (about 1.8e308)")
                     .with_help("scale the operands down, or bound them with `clamp(x, lo, hi)` or `min`/`max`"))
                 }
             };

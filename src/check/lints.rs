@@ -534,7 +534,13 @@ impl Ctx<'_> {
                             ),
                         )
                         .with_label(format!("this can decrease as `{oname}` increases"))
-                        .with_note(format!("witness: {}", pa.describe(program)))
+                        .with_note(format!(
+                            "witness: {} → reward {}; the same with `{oname}` = {} → reward {}",
+                            pa.describe(program),
+                            num(rr[0]),
+                            num(b),
+                            num(rr[1])
+                        ))
                         .with_note(format!("∂reward/∂{oname} ∈ {}", show(d_o)))
                         .with_note("the policy is paid to fail: GRPO will push it away from the outcome you want")
                         .with_help(format!(

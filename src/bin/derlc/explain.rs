@@ -1,14 +1,79 @@
-//! `derlc explain` (placeholder until its issue lands).
+//! `derlc explain CODE`: what a diagnostic code means, why it matters for RL
+//! training, and how to fix it. `derlc explain --list` lists every code.
+
+use derl::check::{CODES, explain};
 
 /// Arguments of `derlc explain`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input file.
-    pub file: Option<std::path::PathBuf>,
+    /// The code, e.g. `div-by-zero` (also accepts `error[div-by-zero]` as
+    /// printed in a report).
+    pub code: Option<String>,
+    /// List every code with its one-line summary.
+    #[arg(long)]
+    pub list: bool,
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(_args: &Args) -> i32 {
-    eprintln!("derlc explain: not implemented yet");
-    2
+/// The code as written in a report (`warning[veto]`, `VETO`, `div_by_zero`),
+/// reduced to its canonical kebab-case form.
+fn normalize(code: &str) -> String {
+    let c = code.trim();
+    let c = match (c.find('['), c.ends_with(']')) {
+        (Some(i), true) => &c[i + 1..c.len() - 1],
+        _ => c,
+    };
+    c.to_ascii_lowercase().replace('_', "-")
+}
+
+/// The first line of an explanation, without its `error[...]:` prefix.
+fn summary(text: &str) -> &str {
+    let line = text.lines().next().unwrap_or("");
+    line.split_once("]: ").map_or(line, |(_, s)| s)
+}
+
+/// Runs the subcommand; returns the exit code (0 known code or `--list`, 1
+/// unknown code, 2 no code given).
+pub fn run(args: &Args) -> i32 {
+    if args.list {
+        let width = CODES.iter().map(|(c, _)| c.len()).max().unwrap_or(0);
+        for (code, text) in CODES {
+            println!("{code:width$}  {}", summary(text));
+        }
+        return 0;
+    }
+    let Some(code) = &args.code else {
+        eprintln!("derlc explain: give a code, e.g. `derlc explain div-by-zero`, or `--list`");
+        return 2;
+    };
+    let code = normalize(code);
+    match explain(&code) {
+        Some(text) => {
+            println!("{text}");
+            0
+        }
+        None => {
+            let names: Vec<&str> = CODES.iter().map(|(c, _)| *c).collect();
+            match derl::resolve::did_you_mean(&code, &names) {
+                Some(best) => {
+                    eprintln!("derlc explain: unknown code `{code}`; did you mean `{best}`?")
+                }
+                None => eprintln!(
+                    "derlc explain: unknown code `{code}`; `derlc explain --list` lists them all"
+                ),
+            }
+            1
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_are_normalized() {
+        assert_eq!(normalize("warning[veto]"), "veto");
+        assert_eq!(normalize("DIV_BY_ZERO"), "div-by-zero");
+        assert_eq!(summary("error[x]: what it is.\n\nmore"), "what it is.");
+    }
 }
