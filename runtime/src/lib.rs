@@ -8,11 +8,15 @@
 //! - [`rollout`]: batched play and split evaluation;
 //! - [`grpo`]: advantages, the clipped objective, KL, the learner;
 //! - [`config`]: TOML run configs;
-//! - [`train`]: one inner run (`derl train`, and each candidate of a bi-level run).
+//! - [`train`]: one inner run (`derl train`, and each candidate of a bi-level run);
+//! - [`meta`]: the Meta-Optimizer (masked sampling, SFT, outer GRPO);
+//! - [`outer`]: the bi-level loop `derl run`, checkpoints, the final protocol, plots.
 
 pub mod config;
 pub mod grpo;
 pub mod household;
+pub mod meta;
+pub mod outer;
 pub mod policy;
 pub mod reward;
 pub mod rollout;
