@@ -89,6 +89,9 @@ enum Command {
         #[arg(required = true)]
         runs: Vec<PathBuf>,
     },
+    /// Bi-level DERL: the Meta-Optimizer writes reward formulas, inner GRPO
+    /// runs score them, then the final protocol (docs/derl-run.md).
+    Run(derl_runtime::outer::RunArgs),
     /// Print a generated task and the scripted oracle's solution.
     Task {
         /// The split.
@@ -231,6 +234,7 @@ fn run(cli: Cli) -> Result<()> {
             say!("{}", report::table(&runs)?.trim_end());
             Ok(())
         }
+        Command::Run(args) => derl_runtime::outer::main(args),
         Command::Task { split, index } => {
             let task = household::generate(split, index);
             let mut ep = Episode::new(&task, MAX_HORIZON);
