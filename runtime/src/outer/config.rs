@@ -1,0 +1,186 @@
+//! `derl run` configs: TOML, every section optional, every unknown key an error.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, anyhow};
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+use crate::meta::MetaConfig;
+
+/// A whole bi-level run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Seed of the run: Meta-Optimizer init, SFT, sampling, inner seeds.
+    pub seed: u64,
+    /// The Meta-Optimizer.
+    pub meta: MetaConfig,
+    /// The outer loop.
+    pub outer: OuterConfig,
+    /// The inner run every candidate gets (a `derl train` config).
+    pub inner: TrainConfig,
+    /// The final protocol.
+    #[serde(rename = "final")]
+    pub final_: FinalConfig,
+}
+
+/// `[outer]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OuterConfig {
+    /// Outer iterations (Meta-Optimizer updates).
+    pub iterations: usize,
+    /// Formulas sampled per iteration: the outer GRPO group.
+    pub candidates: usize,
+    /// DERL-pop: each inner run starts from the previous iteration's best policy.
+    pub population: bool,
+    /// Inner runs at once; 0 = the number of cores.
+    pub workers: usize,
+    /// Wall-time cap of one inner run in seconds (0 = none); a run over it scores 0.
+    pub inner_time_limit_s: f64,
+}
+
+impl Default for OuterConfig {
+    fn default() -> Self {
+        OuterConfig {
+            iterations: 4,
+            candidates: 8,
+            population: false,
+            workers: 0,
+            inner_time_limit_s: 120.0,
+        }
+    }
+}
+
+/// `[final]`: retrain the best formula and the baselines under one protocol.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FinalConfig {
+    /// Run the final protocol at all.
+    pub enabled: bool,
+    /// Seeds per row (the paper's protocol wants at least 3).
+    pub seeds: usize,
+    /// First seed; row seeds are `first_seed .. first_seed + seeds`.
+    pub first_seed: u64,
+    /// The longer budget: `grpo.max_steps` of each final run (0 = twice the inner one).
+    pub max_steps: usize,
+    /// Tasks per test split (L0, L1, L2).
+    pub test_tasks: usize,
+    /// Wall-time cap of one final run (0 = none).
+    pub time_limit_s: f64,
+    /// Baseline reward files, relative to the config file.
+    pub baselines: Vec<PathBuf>,
+    /// Also report DERL-pop: the best formula continued from the run's best policy.
+    pub pop: bool,
+}
+
+impl Default for FinalConfig {
+    fn default() -> Self {
+        FinalConfig {
+            enabled: true,
+            seeds: 3,
+            first_seed: 1000,
+            max_steps: 0,
+            test_tasks: 200,
+            time_limit_s: 0.0,
+            baselines: vec!["outcome.drl".into(), "avg.drl".into()],
+            pop: true,
+        }
+    }
+}
+
+impl RunConfig {
+    /// Reads a config; relative baseline paths are resolved against the
+    /// file's directory. Errors name the file and the key.
+    pub fn load(path: &Path) -> Result<RunConfig> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow!("cannot read run config {}: {e}", path.display()))?;
+        let mut cfg: RunConfig = toml::from_str(&text).map_err(|e| {
+            anyhow!(
+                "{}: invalid run config: {e}\n  help: see docs/derl-run.md for every key and its default",
+                path.display()
+            )
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        for b in &mut cfg.final_.baselines {
+            if b.is_relative() {
+                *b = base.join(&*b);
+            }
+        }
+        cfg.validate()
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        Ok(cfg)
+    }
+
+    /// Checks values the types cannot; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        self.meta.validate()?;
+        self.inner.validate().map_err(|e| format!("inner.{e}"))?;
+        let o = &self.outer;
+        if o.iterations == 0 {
+            return Err("outer.iterations must be at least 1".into());
+        }
+        if o.candidates < 2 {
+            return Err(format!(
+                "outer.candidates = {}: a GRPO group needs at least 2 formulas",
+                o.candidates
+            ));
+        }
+        if !(o.inner_time_limit_s.is_finite() && o.inner_time_limit_s >= 0.0) {
+            return Err("outer.inner_time_limit_s must be a number >= 0 (0 = no limit)".into());
+        }
+        let f = &self.final_;
+        if f.enabled && f.seeds == 0 {
+            return Err("final.seeds must be at least 1 (the protocol wants 3)".into());
+        }
+        if f.test_tasks == 0 {
+            return Err("final.test_tasks must be at least 1".into());
+        }
+        if !(f.time_limit_s.is_finite() && f.time_limit_s >= 0.0) {
+            return Err("final.time_limit_s must be a number >= 0 (0 = no limit)".into());
+        }
+        Ok(())
+    }
+
+    /// The resolved config as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Inner runs at once.
+    pub fn workers(&self) -> usize {
+        if self.outer.workers > 0 {
+            self.outer.workers
+        } else {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_keys_are_errors_and_sections_nest() {
+        let e = toml::from_str::<RunConfig>("[outer]\ncandidate = 4\n").unwrap_err();
+        assert!(e.to_string().contains("candidate"), "{e}");
+        let e = toml::from_str::<RunConfig>("[inner.grpo]\nmax_step = 4\n").unwrap_err();
+        assert!(e.to_string().contains("max_step"), "{e}");
+        let c: RunConfig =
+            toml::from_str("seed = 2\n[inner.grpo]\nmax_steps = 5\n[final]\nseeds = 3\n").unwrap();
+        assert_eq!(c.inner.grpo.max_steps, 5);
+        assert_eq!(c.outer.candidates, 8);
+        let back: RunConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+        let bad = RunConfig {
+            outer: OuterConfig {
+                candidates: 1,
+                ..OuterConfig::default()
+            },
+            ..RunConfig::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("outer.candidates"));
+    }
+}

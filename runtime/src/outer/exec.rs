@@ -1,0 +1,301 @@
+//! Inner runs in parallel, bounded by the cores, each with a wall-time cap.
+//! A run that panics, produces a non-finite value, fails or runs out of time
+//! becomes an [`Outcome`] with score 0 and a reason; it never ends the outer run.
+//!
+//! Each finished run's [`InnerRecord`] is written atomically into its own
+//! directory (`result.json`) the moment it finishes, so a killed outer run
+//! loses only the runs in flight: a resumed run finds and reuses the rest.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+use crate::reward::Reward;
+use crate::rollout::SplitScore;
+use crate::train::{IterationMetrics, TrainError, TrainOptions, TrainResult};
+
+/// `result.json` of one inner run directory.
+pub const RESULT_FILE: &str = "result.json";
+
+/// How an inner run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Trained and evaluated.
+    Ok,
+    /// A reward or the loss was not finite.
+    NonFinite,
+    /// Over the wall-time cap.
+    TimedOut,
+    /// Cancelled by the caller.
+    Cancelled,
+    /// The run panicked.
+    Panicked,
+    /// Any other error.
+    Failed,
+}
+
+/// What is kept of one finished inner run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InnerRecord {
+    /// How it ended.
+    pub status: Status,
+    /// Validation success (0 unless `status` is `ok`).
+    pub score: f64,
+    /// Why it did not finish, if it did not.
+    pub reason: Option<String>,
+    /// Validation score details.
+    pub validation: Option<SplitResult>,
+    /// L0, L1, L2 when evaluated.
+    pub tests: Vec<SplitResult>,
+    /// The last training iteration's metrics (as `metrics.jsonl` writes them).
+    pub last: Option<serde_json::Value>,
+    /// Mean training reward over the run.
+    pub mean_reward: Option<f64>,
+    /// Wall seconds.
+    pub seconds: f64,
+}
+
+/// Success on one split (a serialisable copy of [`SplitScore`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitResult {
+    /// `validation`, `L0`, `L1` or `L2`.
+    pub split: String,
+    /// Episodes played.
+    pub episodes: usize,
+    /// Share that reached the goal.
+    pub success: f64,
+    /// Mean fraction of the subgoal ladder climbed.
+    pub progress: f64,
+}
+
+impl From<&SplitScore> for SplitResult {
+    fn from(s: &SplitScore) -> Self {
+        SplitResult {
+            split: s.split.to_string(),
+            episodes: s.episodes,
+            success: s.success,
+            progress: s.progress,
+        }
+    }
+}
+
+/// One inner run to do.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// A label for logs and progress bars.
+    pub label: String,
+    /// The reward to train under.
+    pub reward: Reward,
+    /// The inner config (seed included).
+    pub cfg: TrainConfig,
+    /// Its run directory (policy, metrics, `result.json`).
+    pub out: PathBuf,
+    /// Start from this policy (DERL-pop).
+    pub init: Option<PathBuf>,
+    /// Evaluate L0, L1, L2 too.
+    pub evaluate_tests: bool,
+}
+
+/// Progress reported to the caller while jobs run.
+#[derive(Debug)]
+pub enum Event {
+    /// Job `i` started.
+    Started(usize),
+    /// Job `i` finished.
+    Finished(usize, InnerRecord),
+}
+
+/// Reads a finished run's record (`None` if it never finished).
+pub fn read_record(dir: &Path) -> Option<InnerRecord> {
+    let text = std::fs::read_to_string(dir.join(RESULT_FILE)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Turns what `train` returned (or its panic) into a record.
+pub fn record_of(
+    r: std::thread::Result<Result<TrainResult, TrainError>>,
+    seconds: f64,
+) -> InnerRecord {
+    let failed = |status, reason: String| InnerRecord {
+        status,
+        score: 0.0,
+        reason: Some(reason),
+        validation: None,
+        tests: Vec::new(),
+        last: None,
+        mean_reward: None,
+        seconds,
+    };
+    match r {
+        Ok(Ok(t)) => {
+            let n = t.metrics.len().max(1) as f64;
+            let score = t.summary.validation.success;
+            if !score.is_finite() {
+                return failed(Status::NonFinite, format!("validation score is {score}"));
+            }
+            InnerRecord {
+                status: Status::Ok,
+                score,
+                reason: None,
+                validation: Some((&t.summary.validation).into()),
+                tests: t.summary.tests.iter().map(SplitResult::from).collect(),
+                last: t
+                    .metrics
+                    .last()
+                    .and_then(|m: &IterationMetrics| serde_json::to_value(m).ok()),
+                mean_reward: Some(t.metrics.iter().map(|m| m.reward_mean).sum::<f64>() / n),
+                seconds,
+            }
+        }
+        Ok(Err(e)) => {
+            let status = match e {
+                TrainError::NonFinite { .. } => Status::NonFinite,
+                TrainError::TimedOut { .. } => Status::TimedOut,
+                TrainError::Cancelled { .. } => Status::Cancelled,
+                TrainError::Failed(_) => Status::Failed,
+            };
+            failed(status, format!("{e:#}"))
+        }
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "panic".into());
+            failed(Status::Panicked, format!("panicked: {msg}"))
+        }
+    }
+}
+
+/// The inner trainer: [`crate::train::train`] in production; tests inject
+/// failures through it.
+pub type Trainer =
+    dyn Fn(&TrainConfig, &Reward, &TrainOptions) -> Result<TrainResult, TrainError> + Sync;
+
+/// Runs `jobs` on `workers` threads; each gets `time_limit_s` (0 = none) from
+/// its own start. Calls `on_event` on the calling thread as jobs start and
+/// finish. Returns the records in job order.
+pub fn run_jobs(
+    jobs: &[Job],
+    workers: usize,
+    time_limit_s: f64,
+    cancel: Option<Arc<AtomicBool>>,
+    trainer: &Trainer,
+    mut on_event: impl FnMut(Event),
+) -> Vec<InnerRecord> {
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = mpsc::channel::<Event>();
+    let mut out: Vec<Option<InnerRecord>> = vec![None; jobs.len()];
+    std::thread::scope(|scope| {
+        for _ in 0..workers.clamp(1, jobs.len().max(1)) {
+            let tx = tx.clone();
+            let next = &next;
+            let cancel = cancel.clone();
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(job) = jobs.get(i) else { break };
+                    let _ = tx.send(Event::Started(i));
+                    let start = Instant::now();
+                    let opts = TrainOptions {
+                        out: Some(job.out.clone()),
+                        init: job.init.clone(),
+                        progress: false,
+                        deadline: (time_limit_s > 0.0)
+                            .then(|| start + Duration::from_secs_f64(time_limit_s)),
+                        cancel: cancel.clone(),
+                        evaluate_tests: job.evaluate_tests,
+                    };
+                    let r = catch_unwind(AssertUnwindSafe(|| {
+                        trainer(&job.cfg, &job.reward, &opts)
+                    }));
+                    let rec = record_of(r, start.elapsed().as_secs_f64());
+                    // Persist before reporting: a finished run survives a kill.
+                    let _ = super::fsx::write_json(&job.out.join(RESULT_FILE), &rec);
+                    let _ = tx.send(Event::Finished(i, rec));
+                }
+            });
+        }
+        drop(tx);
+        for ev in rx {
+            if let Event::Finished(i, rec) = &ev {
+                out[*i] = Some(rec.clone());
+            }
+            on_event(ev);
+        }
+    });
+    out.into_iter()
+        .map(|r| {
+            r.unwrap_or_else(|| record_of(Err(Box::new("worker thread died")), 0.0))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reward::FnScorer;
+
+    /// Panics, non-finite values and time-outs score 0 and the other jobs finish.
+    #[test]
+    fn failures_score_zero_and_do_not_stop_the_others() {
+        let dir = std::env::temp_dir().join(format!("derl-exec-{}", std::process::id()));
+        let reward = Reward::new(
+            "const",
+            Arc::new(FnScorer::new(&["success"], &[], |_, _| 0.0)),
+        );
+        let jobs: Vec<Job> = (0..4)
+            .map(|i| Job {
+                label: format!("j{i}"),
+                reward: reward.clone(),
+                cfg: TrainConfig {
+                    seed: i,
+                    ..TrainConfig::default()
+                },
+                out: dir.join(format!("j{i}")),
+                init: None,
+                evaluate_tests: false,
+            })
+            .collect();
+        let trainer = |cfg: &TrainConfig, _: &Reward, _: &TrainOptions| match cfg.seed {
+            0 => panic!("boom"),
+            1 => Err(TrainError::NonFinite {
+                iteration: 3,
+                what: "NaN".into(),
+            }),
+            2 => Err(TrainError::TimedOut {
+                iteration: 1,
+                limit_s: 1.0,
+            }),
+            _ => Err(TrainError::Failed(anyhow::anyhow!("io"))),
+        };
+        let mut finished = 0;
+        let recs = run_jobs(&jobs, 2, 0.0, None, &trainer, |e| {
+            if matches!(e, Event::Finished(..)) {
+                finished += 1;
+            }
+        });
+        assert_eq!(finished, 4);
+        let st: Vec<Status> = recs.iter().map(|r| r.status).collect();
+        assert_eq!(
+            st,
+            [
+                Status::Panicked,
+                Status::NonFinite,
+                Status::TimedOut,
+                Status::Failed
+            ]
+        );
+        assert!(recs.iter().all(|r| r.score == 0.0));
+        assert!(recs[0].reason.as_deref().unwrap().contains("boom"));
+        assert_eq!(read_record(&dir.join("j2")).unwrap().status, Status::TimedOut);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

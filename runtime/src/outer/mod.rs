@@ -1,0 +1,767 @@
+//! `derl run`: the bi-level DERL loop.
+//!
+//! SFT warm start → per outer iteration: sample `outer.candidates` formulas
+//! under the automaton's masks, check each (a rejected formula scores 0 and
+//! stays in the group; a formula whose canonical form was already scored
+//! reuses that score), train the rest in parallel (each inner run capped in
+//! wall time; failures score 0), update the Meta-Optimizer with GRPO on the
+//! validation scores, checkpoint → the final protocol (the best formula and
+//! the baselines retrained for a longer budget over several seeds, evaluated
+//! on L0/L1/L2) → `results.md`, `results.json`, plots.
+//!
+//! The run directory layout and resume semantics are in `docs/derl-run.md`.
+//!
+//! - [`config`]: the TOML run config;
+//! - [`exec`]: parallel inner runs, failure capture, per-run `result.json`;
+//! - [`fsx`]: atomic writes;
+//! - [`results`]: the final table;
+//! - [`plots`]: PNG plots.
+
+pub mod config;
+pub mod exec;
+pub mod fsx;
+pub mod plots;
+pub mod results;
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use crate::household;
+use crate::meta::corpus::{self, CheckReport, CorpusStats};
+use crate::meta::{MetaOptimizer, MetaUpdateStats, Sample};
+use crate::reward::Reward;
+use config::RunConfig;
+use exec::{Event, InnerRecord, Job, Status};
+
+/// Files and folders of a run directory.
+pub mod files {
+    /// The resolved config.
+    pub const CONFIG: &str = "config.toml";
+    /// Every log event, one JSON object per line (appended, flushed).
+    pub const EVENTS: &str = "events.jsonl";
+    /// Names the latest complete checkpoint (written atomically last).
+    pub const LATEST: &str = "LATEST";
+    /// Checkpoint folders, `checkpoints/iter-NNN/`.
+    pub const CHECKPOINTS: &str = "checkpoints";
+    /// The state inside a checkpoint.
+    pub const STATE: &str = "state.json";
+    /// The Meta-Optimizer inside a checkpoint.
+    pub const META: &str = "meta";
+    /// Inner runs, `iterations/iter-NNN/cand-KK/`.
+    pub const ITERATIONS: &str = "iterations";
+    /// Final-protocol runs, `final/ROW/seed-S/`.
+    pub const FINAL: &str = "final";
+    /// Every scored candidate, best first.
+    pub const LEADERBOARD: &str = "leaderboard.json";
+    /// The results table (markdown).
+    pub const RESULTS_MD: &str = "results.md";
+    /// The results (JSON).
+    pub const RESULTS_JSON: &str = "results.json";
+    /// PNG plots.
+    pub const PLOTS: &str = "plots";
+}
+
+/// `derl run` arguments (the binary forwards them here).
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Run config (TOML), e.g. examples/household/quick.toml.
+    #[arg(required_unless_present = "resume")]
+    pub config: Option<PathBuf>,
+    /// Run directory to create.
+    #[arg(long, required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its last checkpoint.
+    #[arg(long, conflicts_with_all = ["config", "out", "seed", "force"])]
+    pub resume: Option<PathBuf>,
+    /// Seed (overrides the config's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Replace the run directory if it already exists.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bars and no log lines on the terminal (files are still written).
+    #[arg(long)]
+    pub quiet: bool,
+    /// Log lines as JSON on stdout (one object per line) instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What the SFT warm start did.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct SftReport {
+    /// The corpus.
+    pub corpus: CorpusStats,
+    /// Mean loss over the last 10% of steps.
+    pub loss: f64,
+    /// Samples drawn after SFT, before any GRPO step, to measure acceptance.
+    pub checked: usize,
+    /// Share of those the checker accepted.
+    pub acceptance: f64,
+    /// Share of uniform automaton samples the checker accepted (the baseline).
+    pub uniform_acceptance: f64,
+    /// Wall seconds.
+    pub seconds: f64,
+}
+
+/// What happened to one candidate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fate {
+    /// The checker rejected it: score 0.
+    Rejected,
+    /// Same canonical form as an earlier candidate: its score was reused.
+    Duplicate,
+    /// Trained (see the inner record's status).
+    Trained,
+}
+
+/// One sampled formula and what became of it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Index in its group.
+    pub index: usize,
+    /// The sample (tokens, text, log-probability).
+    pub sample: Sample,
+    /// What the checker said.
+    pub report: CheckReport,
+    /// Rejected, duplicate or trained.
+    pub fate: Fate,
+    /// Its score (validation success; 0 when rejected or failed).
+    pub score: f64,
+    /// For a duplicate: `(iteration, index)` of the candidate whose score it reuses.
+    pub duplicate_of: Option<(usize, usize)>,
+    /// The inner run (for a trained candidate).
+    pub inner: Option<InnerRecord>,
+    /// Its inner run directory, relative to the run directory.
+    pub dir: Option<String>,
+}
+
+/// One outer iteration.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct IterationRecord {
+    /// 1-based.
+    pub iteration: usize,
+    /// The group.
+    pub candidates: Vec<Candidate>,
+    /// Best score in the group.
+    pub best: f64,
+    /// Mean score of the group (rejected ones count as 0).
+    pub mean: f64,
+    /// The Meta-Optimizer update.
+    pub update: MetaUpdateStats,
+    /// Inner results found on disk from an interrupted attempt and reused.
+    pub resumed_inner: usize,
+    /// Wall seconds.
+    pub seconds: f64,
+}
+
+/// The best formula so far.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Best {
+    /// Iteration it was sampled in.
+    pub iteration: usize,
+    /// Index in its group.
+    pub index: usize,
+    /// Validation success.
+    pub score: f64,
+    /// The formula text.
+    pub text: String,
+    /// Its inner run's policy, relative to the run directory.
+    pub policy: String,
+}
+
+/// Everything a resumed run needs besides the Meta-Optimizer's tensors.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunState {
+    /// Outer iterations completed.
+    pub iterations_done: usize,
+    /// The warm start.
+    pub sft: SftReport,
+    /// Every iteration so far.
+    pub history: Vec<IterationRecord>,
+    /// The best formula so far (by validation score only).
+    pub best: Option<Best>,
+    /// DERL-pop: the policy the next iteration starts from (relative path).
+    pub pop_policy: Option<String>,
+    /// How the random streams are derived (they are pure functions of the
+    /// seed and the iteration, so this is the whole RNG state).
+    pub rng: String,
+    /// Baseline reward sources, `(name, text)`, read when the run started.
+    pub baselines: Vec<(String, String)>,
+    /// Wall seconds spent in the run so far, over all attempts.
+    pub elapsed_s: f64,
+    /// How many times the run was started (1 + resumes).
+    pub attempts: usize,
+}
+
+/// Derives independent seeds for the run's random streams.
+pub fn stream(seed: u64, stream: u64) -> u64 {
+    let mix = |mut z: u64| {
+        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    };
+    mix(seed ^ mix(stream))
+}
+
+/// Terminal and file logging.
+struct Log {
+    json: bool,
+    quiet: bool,
+    multi: MultiProgress,
+    file: Mutex<std::fs::File>,
+}
+
+impl Log {
+    fn open(dir: &Path, quiet: bool, json: bool) -> Result<Log> {
+        let p = dir.join(files::EVENTS);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .with_context(|| format!("opening {}", p.display()))?;
+        let multi = if quiet || json {
+            MultiProgress::with_draw_target(ProgressDrawTarget::hidden())
+        } else {
+            MultiProgress::with_draw_target(ProgressDrawTarget::stderr())
+        };
+        Ok(Log {
+            json,
+            quiet,
+            multi,
+            file: Mutex::new(file),
+        })
+    }
+
+    /// Records `event` (an object with an `event` key) and shows `text`.
+    fn event(&self, event: serde_json::Value, text: impl AsRef<str>) {
+        let line = event.to_string();
+        if let Ok(mut f) = self.file.lock() {
+            let _ = writeln!(f, "{line}");
+            let _ = f.flush();
+        }
+        if self.json {
+            println!("{line}");
+        } else if !self.quiet {
+            let _ = self.multi.println(text.as_ref());
+        }
+    }
+
+    fn bar(&self, len: u64, prefix: &str) -> ProgressBar {
+        let b = self.multi.add(ProgressBar::new(len));
+        b.set_style(
+            ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_prefix(prefix.to_string());
+        b
+    }
+
+    fn spinner(&self, msg: String) -> ProgressBar {
+        let b = self.multi.add(ProgressBar::new_spinner());
+        b.set_style(
+            ProgressStyle::with_template("  {spinner} {elapsed:>4} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
+        b.set_message(msg);
+        b.enable_steady_tick(Duration::from_millis(250));
+        b
+    }
+}
+
+fn short(text: &str, n: usize) -> String {
+    if text.chars().count() <= n {
+        text.to_string()
+    } else {
+        let s: String = text.chars().take(n.saturating_sub(1)).collect();
+        format!("{s}…")
+    }
+}
+
+/// Entry point of `derl run`.
+pub fn main(args: RunArgs) -> Result<()> {
+    let (dir, cfg, fresh) = match &args.resume {
+        Some(dir) => {
+            let p = dir.join(files::CONFIG);
+            if !p.exists() {
+                bail!(
+                    "{} is not a `derl run` directory (no {})",
+                    dir.display(),
+                    files::CONFIG
+                );
+            }
+            (dir.clone(), RunConfig::load(&p)?, false)
+        }
+        None => {
+            let (Some(config), Some(out)) = (&args.config, &args.out) else {
+                bail!("`derl run` needs a config and --out DIR, or --resume DIR");
+            };
+            let mut cfg = RunConfig::load(config)?;
+            if let Some(s) = args.seed {
+                cfg.seed = s;
+            }
+            for b in &mut cfg.final_.baselines {
+                if let Ok(abs) = b.canonicalize() {
+                    *b = abs;
+                }
+            }
+            prepare_dir(out, args.force)?;
+            fsx::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())?;
+            (out.clone(), cfg, true)
+        }
+    };
+    let log = Log::open(&dir, args.quiet, args.json)?;
+    let started = Instant::now();
+    let mut state_meta = if fresh {
+        None
+    } else {
+        load_checkpoint(&dir, &cfg)?
+    };
+    let (mut state, mut meta) = match state_meta.take() {
+        Some(sm) => {
+            log.event(
+                json!({"event": "resume", "iterations_done": sm.0.iterations_done}),
+                format!(
+                    "resuming {} after outer iteration {}",
+                    dir.display(),
+                    sm.0.iterations_done
+                ),
+            );
+            sm
+        }
+        None => warm_start(&dir, &cfg, &log)?,
+    };
+    state.attempts += 1;
+    let base_elapsed = state.elapsed_s;
+
+    let outer_bar = log.bar(cfg.outer.iterations as u64, "outer");
+    outer_bar.set_position(state.iterations_done as u64);
+    while state.iterations_done < cfg.outer.iterations {
+        let rec = iteration(&dir, &cfg, &mut state, &mut meta, &log)?;
+        state.history.push(rec);
+        state.iterations_done += 1;
+        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
+        save_checkpoint(&dir, &state, &meta)?;
+        write_leaderboard(&dir, &state)?;
+        let _ = plots::outer(&dir.join(files::PLOTS), &state.history);
+        outer_bar.inc(1);
+        let h = state.history.last().map(|h| (h.best, h.mean)).unwrap_or_default();
+        outer_bar.set_message(format!(
+            "best so far {:.3}",
+            state.best.as_ref().map_or(0.0, |b| b.score)
+        ));
+        log.event(
+            json!({"event": "checkpoint", "iteration": state.iterations_done,
+                   "best": h.0, "mean": h.1,
+                   "best_so_far": state.best.as_ref().map(|b| b.score)}),
+            format!(
+                "iteration {}: best {:.3} mean {:.3}; checkpoint written",
+                state.iterations_done, h.0, h.1
+            ),
+        );
+    }
+    outer_bar.finish_and_clear();
+
+    if cfg.final_.enabled {
+        let table = results::final_protocol(&dir, &cfg, &state, &|jobs| {
+            run_with_bars(&log, jobs, cfg.workers(), cfg.final_.time_limit_s, "final")
+        })?;
+        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
+        results::write(&dir, &cfg, &state, &table)?;
+        let _ = plots::splits(&dir.join(files::PLOTS), &table);
+        log.event(
+            json!({"event": "results", "rows": table.rows.iter().map(|r| json!({
+                "row": r.name, "L0": r.mean("L0"), "L1": r.mean("L1"), "L2": r.mean("L2")})).collect::<Vec<_>>(),
+                "elapsed_s": state.elapsed_s}),
+            format!("{}", results::markdown_table(&table)),
+        );
+    }
+    log.event(
+        json!({"event": "done", "dir": dir.display().to_string(), "elapsed_s": state.elapsed_s}),
+        format!(
+            "done in {:.1} s (this attempt {:.1} s); wrote {}",
+            state.elapsed_s,
+            started.elapsed().as_secs_f64(),
+            dir.display()
+        ),
+    );
+    Ok(())
+}
+
+fn prepare_dir(out: &Path, force: bool) -> Result<()> {
+    if out.exists() {
+        let non_empty = std::fs::read_dir(out)
+            .with_context(|| format!("reading {}", out.display()))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            bail!(
+                "run directory {} already exists; choose another --out, pass --force to replace it, or --resume it",
+                out.display()
+            );
+        }
+        if non_empty {
+            std::fs::remove_dir_all(out).with_context(|| format!("removing {}", out.display()))?;
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
+}
+
+/// SFT, the acceptance measurement, and checkpoint 0.
+fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaOptimizer)> {
+    let t = Instant::now();
+    let mut meta = MetaOptimizer::new(household::DOMAIN, &cfg.meta, stream(cfg.seed, 1))?;
+    let compiler = corpus::household_compiler();
+    let (data, stats) = corpus::build(
+        &meta.automaton,
+        &compiler,
+        cfg.meta.sft_samples,
+        cfg.meta.budget,
+        stream(cfg.seed, 2),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(stream(cfg.seed, 3));
+    let loss = meta.sft(&data, &mut rng)?;
+    let checked = 200;
+    let samples = meta.sample(checked, cfg.meta.temperature, &mut rng);
+    let ok = samples
+        .iter()
+        .filter(|s| corpus::check_formula(&compiler, "<sft>", &s.text).0.accepted)
+        .count();
+    let sft = SftReport {
+        uniform_acceptance: stats.accepted as f64 / stats.drawn.max(1) as f64,
+        corpus: stats,
+        loss,
+        checked,
+        acceptance: ok as f64 / checked as f64,
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    log.event(
+        json!({"event": "sft", "report": sft}),
+        format!(
+            "SFT: {} formulas ({} accepted of {} automaton samples + {} examples), loss {:.3}; {:.0}% of samples pass the checker (uniform: {:.0}%) [{:.1} s]",
+            sft.corpus.size,
+            sft.corpus.accepted,
+            sft.corpus.drawn,
+            sft.corpus.examples,
+            sft.loss,
+            100.0 * sft.acceptance,
+            100.0 * sft.uniform_acceptance,
+            sft.seconds
+        ),
+    );
+    let mut baselines = Vec::new();
+    for b in &cfg.final_.baselines {
+        let text = std::fs::read_to_string(b).with_context(|| {
+            format!(
+                "final.baselines: cannot read {} (paths are relative to the config file)",
+                b.display()
+            )
+        })?;
+        let name = b
+            .file_stem()
+            .map_or_else(|| "baseline".into(), |s| s.to_string_lossy().into_owned());
+        // Fail now, not after the outer loop, on a broken baseline.
+        Reward::compile(&b.display().to_string(), &text)?;
+        baselines.push((name, text));
+    }
+    let state = RunState {
+        iterations_done: 0,
+        sft,
+        history: Vec::new(),
+        best: None,
+        pop_policy: None,
+        rng: format!(
+            "ChaCha8 streams seeded by splitmix(seed {} ^ splitmix(k)): k=1 model init, 2 corpus, 3 SFT, 100+i sampling of iteration i; inner seed of candidate c in iteration i: stream(seed, 10000 + 100 i + c)",
+            cfg.seed
+        ),
+        baselines,
+        elapsed_s: t.elapsed().as_secs_f64(),
+        attempts: 0,
+    };
+    save_checkpoint(dir, &state, &meta)?;
+    Ok((state, meta))
+}
+
+fn checkpoint_name(iteration: usize) -> String {
+    format!("iter-{iteration:03}")
+}
+
+/// Writes `checkpoints/iter-NNN/` completely, then points `LATEST` at it
+/// (atomic rename), then removes older checkpoints: a kill at any moment
+/// leaves `LATEST` naming a complete checkpoint.
+fn save_checkpoint(dir: &Path, state: &RunState, meta: &MetaOptimizer) -> Result<()> {
+    let name = checkpoint_name(state.iterations_done);
+    let root = dir.join(files::CHECKPOINTS);
+    let ck = root.join(&name);
+    if ck.exists() {
+        std::fs::remove_dir_all(&ck).with_context(|| format!("removing {}", ck.display()))?;
+    }
+    meta.save(&ck.join(files::META))?;
+    fsx::write_json(&ck.join(files::STATE), state)?;
+    fsx::write_atomic(&dir.join(files::LATEST), format!("{name}\n").as_bytes())?;
+    if let Ok(rd) = std::fs::read_dir(&root) {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy() != name {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn load_checkpoint(dir: &Path, cfg: &RunConfig) -> Result<Option<(RunState, MetaOptimizer)>> {
+    let latest = dir.join(files::LATEST);
+    let Ok(name) = std::fs::read_to_string(&latest) else {
+        // Killed before the first checkpoint: start over in place.
+        return Ok(None);
+    };
+    let ck = dir.join(files::CHECKPOINTS).join(name.trim());
+    let p = ck.join(files::STATE);
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    let state: RunState =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a run state", p.display()))?;
+    let meta = MetaOptimizer::load(household::DOMAIN, &cfg.meta, &ck.join(files::META))?;
+    Ok(Some((state, meta)))
+}
+
+/// Runs jobs with one outer bar and a spinner per job in flight.
+fn run_with_bars(log: &Log, jobs: &[Job], workers: usize, limit_s: f64, what: &str) -> Vec<InnerRecord> {
+    let bar = log.bar(jobs.len() as u64, what);
+    let mut spinners: HashMap<usize, ProgressBar> = HashMap::new();
+    let recs = exec::run_jobs(jobs, workers, limit_s, None, &crate::train::train, |ev| match ev {
+        Event::Started(i) => {
+            spinners.insert(
+                i,
+                log.spinner(format!("{}: {}", jobs[i].label, short(&jobs[i].reward.name, 70))),
+            );
+        }
+        Event::Finished(i, rec) => {
+            if let Some(s) = spinners.remove(&i) {
+                s.finish_and_clear();
+                log.multi.remove(&s);
+            }
+            bar.inc(1);
+            log.event(
+                json!({"event": "inner", "phase": what, "label": jobs[i].label,
+                       "status": rec.status, "score": rec.score, "seconds": rec.seconds,
+                       "reason": rec.reason}),
+                match rec.status {
+                    Status::Ok => format!(
+                        "  {} validation {:.3} ({:.1} s)",
+                        jobs[i].label, rec.score, rec.seconds
+                    ),
+                    _ => format!(
+                        "  {} {:?}: scores 0 ({})",
+                        jobs[i].label,
+                        rec.status,
+                        rec.reason.as_deref().unwrap_or("")
+                    ),
+                },
+            );
+        }
+    });
+    bar.finish_and_clear();
+    log.multi.remove(&bar);
+    recs
+}
+
+/// One outer iteration: sample, check, dedupe, train, update.
+fn iteration(
+    dir: &Path,
+    cfg: &RunConfig,
+    state: &mut RunState,
+    meta: &mut MetaOptimizer,
+    log: &Log,
+) -> Result<IterationRecord> {
+    let t = Instant::now();
+    let it = state.iterations_done + 1;
+    let mut rng = ChaCha8Rng::seed_from_u64(stream(cfg.seed, 100 + it as u64));
+    let samples = meta.sample(cfg.outer.candidates, cfg.meta.temperature, &mut rng);
+    let compiler = corpus::household_compiler();
+    // Canonical form → (iteration, index, score, policy dir) of its first scoring.
+    let mut seen: HashMap<String, (usize, usize, f64, Option<String>)> = HashMap::new();
+    for h in &state.history {
+        for c in &h.candidates {
+            if c.fate == Fate::Trained {
+                if let Some(k) = &c.report.canonical {
+                    seen.entry(k.clone())
+                        .or_insert((h.iteration, c.index, c.score, c.dir.clone()));
+                }
+            }
+        }
+    }
+    let it_dir = format!("{}/{}", files::ITERATIONS, checkpoint_name(it));
+    let mut cands = Vec::with_capacity(samples.len());
+    let mut jobs = Vec::new();
+    let mut job_of = Vec::new();
+    let mut resumed = 0;
+    let mut in_group: HashMap<String, usize> = HashMap::new();
+    for (i, s) in samples.into_iter().enumerate() {
+        let (report, reward) = corpus::check_formula(&compiler, &s.text, &s.text);
+        let mut c = Candidate {
+            index: i,
+            sample: s,
+            report,
+            fate: Fate::Rejected,
+            score: 0.0,
+            duplicate_of: None,
+            inner: None,
+            dir: None,
+        };
+        match (reward, c.report.canonical.clone()) {
+            (Some(reward), Some(key)) => {
+                if let Some((pi, pc, score, pdir)) = seen.get(&key) {
+                    c.fate = Fate::Duplicate;
+                    c.score = *score;
+                    c.duplicate_of = Some((*pi, *pc));
+                    c.dir = pdir.clone();
+                } else if let Some(&first) = in_group.get(&key) {
+                    c.fate = Fate::Duplicate;
+                    c.duplicate_of = Some((it, first));
+                } else {
+                    in_group.insert(key, i);
+                    c.fate = Fate::Trained;
+                    let rel = format!("{it_dir}/cand-{i:02}");
+                    let out = dir.join(&rel);
+                    c.dir = Some(rel);
+                    if let Some(rec) = exec::read_record(&out) {
+                        // Finished before a kill: reuse it instead of retraining.
+                        resumed += 1;
+                        log.event(
+                            json!({"event": "inner_reused", "iteration": it, "candidate": i,
+                                   "score": rec.score}),
+                            format!(
+                                "  cand {i}: reusing the finished inner result from the interrupted attempt (validation {:.3})",
+                                rec.score
+                            ),
+                        );
+                        c.score = rec.score;
+                        c.inner = Some(rec);
+                    } else {
+                        let mut icfg = cfg.inner.clone();
+                        icfg.seed = stream(cfg.seed, 10_000 + 100 * it as u64 + i as u64);
+                        job_of.push(i);
+                        jobs.push(Job {
+                            label: format!("iter {it} cand {i}"),
+                            reward,
+                            cfg: icfg,
+                            out,
+                            init: if cfg.outer.population {
+                                state.pop_policy.as_ref().map(|p| dir.join(p))
+                            } else {
+                                None
+                            },
+                            evaluate_tests: false,
+                        });
+                    }
+                }
+            }
+            _ => {}
+        }
+        let how = match c.fate {
+            Fate::Rejected => format!("rejected ({})", c.report.errors.join(", ")),
+            Fate::Duplicate => format!("duplicate of {:?}", c.duplicate_of.unwrap_or_default()),
+            Fate::Trained => "training".into(),
+        };
+        log.event(
+            json!({"event": "candidate", "iteration": it, "candidate": i, "formula": c.sample.text,
+                   "fate": c.fate, "lints": c.report.lints, "errors": c.report.errors,
+                   "length": c.sample.len(), "duplicate_of": c.duplicate_of}),
+            format!("  cand {i}: {}  [{how}]", short(&c.report.formatted, 90)),
+        );
+        cands.push(c);
+    }
+    let recs = run_with_bars(log, &jobs, cfg.workers(), cfg.outer.inner_time_limit_s, "inner");
+    for (j, rec) in recs.into_iter().enumerate() {
+        let c = &mut cands[job_of[j]];
+        c.score = rec.score;
+        c.inner = Some(rec);
+    }
+    // In-group duplicates take their first's score once it is known.
+    for i in 0..cands.len() {
+        if let (Fate::Duplicate, Some((di, dc))) = (cands[i].fate, cands[i].duplicate_of) {
+            if di == it {
+                cands[i].score = cands[dc].score;
+                cands[i].dir = cands[dc].dir.clone();
+            }
+        }
+    }
+    let dups = cands.iter().filter(|c| c.fate == Fate::Duplicate).count();
+    if dups > 0 {
+        log.event(
+            json!({"event": "dedupe", "iteration": it, "reused_scores": dups}),
+            format!("  {dups} candidate(s) share a canonical form with an earlier one: score reused, not retrained"),
+        );
+    }
+    let scores: Vec<f64> = cands.iter().map(|c| c.score).collect();
+    let samples: Vec<Sample> = cands.iter().map(|c| c.sample.clone()).collect();
+    let update = meta.update(&samples, &scores)?;
+
+    // The iteration's best trained candidate (first on ties).
+    let best_here = cands
+        .iter()
+        .filter(|c| c.fate == Fate::Trained && c.inner.as_ref().is_some_and(|r| r.status == Status::Ok))
+        .fold(None::<&Candidate>, |b, c| match b {
+            Some(b) if b.score >= c.score => Some(b),
+            _ => Some(c),
+        });
+    if let Some(b) = best_here {
+        if let Some(d) = &b.dir {
+            let policy = format!("{d}/{}", crate::train::files::POLICY);
+            if cfg.outer.population {
+                state.pop_policy = Some(policy.clone());
+            }
+            if state.best.as_ref().is_none_or(|x| b.score > x.score) {
+                state.best = Some(Best {
+                    iteration: it,
+                    index: b.index,
+                    score: b.score,
+                    text: b.sample.text.clone(),
+                    policy,
+                });
+            }
+        }
+    }
+    let n = scores.len().max(1) as f64;
+    Ok(IterationRecord {
+        iteration: it,
+        best: scores.iter().cloned().fold(0.0, f64::max),
+        mean: scores.iter().sum::<f64>() / n,
+        candidates: cands,
+        update,
+        resumed_inner: resumed,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// `leaderboard.json`: every trained candidate, best first.
+fn write_leaderboard(dir: &Path, state: &RunState) -> Result<()> {
+    let mut rows: Vec<serde_json::Value> = Vec::new();
+    for h in &state.history {
+        for c in &h.candidates {
+            if c.fate == Fate::Trained {
+                rows.push(json!({"iteration": h.iteration, "candidate": c.index,
+                    "score": c.score, "formula": c.report.formatted, "lints": c.report.lints,
+                    "range": c.report.range, "status": c.inner.as_ref().map(|r| r.status)}));
+            }
+        }
+    }
+    rows.sort_by(|a, b| {
+        let s = |v: &serde_json::Value| v["score"].as_f64().unwrap_or(0.0);
+        s(b).total_cmp(&s(a))
+    });
+    fsx::write_json(&dir.join(files::LEADERBOARD), &rows)
+}

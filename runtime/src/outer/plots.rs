@@ -1,0 +1,240 @@
+//! PNG plots of a run (plotters' bitmap backend; text through ab_glyph with
+//! the DejaVu Sans Mono font shipped in `runtime/assets/`, so no system font
+//! library is needed).
+//!
+//! - `validation.png`: best and mean validation score per outer iteration,
+//!   and the best so far;
+//! - `formulas.png`: share of sampled formulas per lint (veto,
+//!   amplification, hackable) and rejected, and mean formula length;
+//! - `splits.png`: final-protocol success per split and row.
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{Result, anyhow};
+use plotters::prelude::*;
+
+use super::IterationRecord;
+use super::results::Table;
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // A font that fails to load only costs the plots their text.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("plotting: {e}")
+}
+
+/// Writes `validation.png` and `formulas.png` into `dir`.
+pub fn outer(dir: &Path, history: &[IterationRecord]) -> Result<()> {
+    if history.is_empty() {
+        return Ok(());
+    }
+    register_font();
+    std::fs::create_dir_all(dir).map_err(err)?;
+    let n = history.len() as f64;
+    let xs = |f: &dyn Fn(&IterationRecord) -> f64| -> Vec<(f64, f64)> {
+        history.iter().map(|h| (h.iteration as f64, f(h))).collect()
+    };
+
+    {
+        let path = dir.join("validation.png");
+        let root = BitMapBackend::new(&path, (800, 480)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("validation success per outer iteration", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0.5..n + 0.5, 0.0..1.0)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("outer iteration")
+            .y_desc("validation success")
+            .draw()
+            .map_err(err)?;
+        let mut so_far = 0.0f64;
+        let best_so_far: Vec<(f64, f64)> = history
+            .iter()
+            .map(|h| {
+                so_far = so_far.max(h.best);
+                (h.iteration as f64, so_far)
+            })
+            .collect();
+        let series: [(&str, Vec<(f64, f64)>, RGBColor); 3] = [
+            ("best of group", xs(&|h| h.best), BLUE),
+            ("mean of group", xs(&|h| h.mean), RED),
+            ("best so far", best_so_far, BLACK),
+        ];
+        for (name, pts, color) in series {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(err)?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+                .map_err(err)?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+
+    {
+        let path = dir.join("formulas.png");
+        let root = BitMapBackend::new(&path, (800, 640)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (top, bottom) = root.split_vertically(360);
+        let share = |code: &'static str| {
+            move |h: &IterationRecord| {
+                let c = &h.candidates;
+                c.iter()
+                    .filter(|c| {
+                        if code == "rejected" {
+                            !c.report.accepted
+                        } else {
+                            c.report.lints.iter().any(|l| l == code)
+                        }
+                    })
+                    .count() as f64
+                    / c.len().max(1) as f64
+            }
+        };
+        let mut chart = ChartBuilder::on(&top)
+            .caption("share of sampled formulas per lint", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(30)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0.5..n + 0.5, 0.0..1.0)
+            .map_err(err)?;
+        chart.configure_mesh().y_desc("share").draw().map_err(err)?;
+        let lints: [(&str, RGBColor); 4] = [
+            ("veto", RED),
+            ("amplification", BLUE),
+            ("hackable", MAGENTA),
+            ("rejected", BLACK),
+        ];
+        for (code, color) in lints {
+            chart
+                .draw_series(LineSeries::new(xs(&share(code)), color.stroke_width(2)))
+                .map_err(err)?
+                .label(code)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        let lens = xs(&|h| {
+            h.candidates.iter().map(|c| c.sample.len() as f64).sum::<f64>()
+                / h.candidates.len().max(1) as f64
+        });
+        let ymax = lens.iter().map(|p| p.1).fold(1.0, f64::max) * 1.2;
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption("mean formula length (tokens)", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0.5..n + 0.5, 0.0..ymax)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("outer iteration")
+            .y_desc("tokens")
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(lens, GREEN.stroke_width(2)))
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(())
+}
+
+/// Writes `splits.png`: grouped bars, one group per split, one bar per row,
+/// with a ±1 std whisker over seeds.
+pub fn splits(dir: &Path, table: &Table) -> Result<()> {
+    if table.rows.is_empty() {
+        return Ok(());
+    }
+    register_font();
+    std::fs::create_dir_all(dir).map_err(err)?;
+    let path = dir.join("splits.png");
+    let root = BitMapBackend::new(&path, (800, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let splits = ["L0", "L1", "L2"];
+    let k = table.rows.len() as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("final protocol: success per split", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(0.0..splits.len() as f64, 0.0..1.0)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(splits.len() * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = (*x - 0.5).round();
+            if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < splits.len() {
+                splits[i as usize].to_string()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("success")
+        .draw()
+        .map_err(err)?;
+    let colors = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
+    for (ri, row) in table.rows.iter().enumerate() {
+        let color = colors[ri % colors.len()];
+        let w = 0.8 / k;
+        let bars: Vec<Rectangle<(f64, f64)>> = splits
+            .iter()
+            .enumerate()
+            .map(|(si, sp)| {
+                let x0 = si as f64 + 0.1 + ri as f64 * w;
+                Rectangle::new([(x0, 0.0), (x0 + w * 0.9, row.mean(sp))], color.filled())
+            })
+            .collect();
+        chart
+            .draw_series(bars)
+            .map_err(err)?
+            .label(row.name.clone())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled()));
+        for (si, sp) in splits.iter().enumerate() {
+            let x = si as f64 + 0.1 + ri as f64 * w + w * 0.45;
+            let (m, s) = (row.mean(sp), row.std(sp));
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(x, (m - s).max(0.0)), (x, (m + s).min(1.0))],
+                    BLACK.stroke_width(1),
+                )))
+                .map_err(err)?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -1,0 +1,89 @@
+//! The Meta-Optimizer: masked sampling is always a complete formula, its
+//! log-probabilities are those of the masked renormalised distribution, SFT
+//! makes ≥ 90% of samples pass the checker before any GRPO step, and the
+//! outer GRPO step moves probability toward high-scoring formulas.
+
+use derl_runtime::meta::corpus::{self, check_formula};
+use derl_runtime::meta::{MetaConfig, MetaOptimizer};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn accepted_share(meta: &MetaOptimizer, n: usize, seed: u64) -> f64 {
+    let compiler = corpus::household_compiler();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let s = meta.sample(n, 1.0, &mut rng);
+    s.iter()
+        .filter(|s| check_formula(&compiler, "t", &s.text).0.accepted)
+        .count() as f64
+        / n as f64
+}
+
+#[test]
+fn sft_makes_at_least_90_percent_of_samples_pass_the_checker() {
+    let cfg = MetaConfig::default();
+    let mut meta = MetaOptimizer::new("household", &cfg, 7).unwrap();
+    let compiler = corpus::household_compiler();
+    let before = accepted_share(&meta, 200, 1);
+    let (data, stats) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, 3);
+    assert!(stats.examples >= 4, "{stats:?}");
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    meta.sft(&data, &mut rng).unwrap();
+    let after = accepted_share(&meta, 400, 2);
+    eprintln!("checker acceptance: untrained {before:.3}, after SFT {after:.3} ({stats:?})");
+    assert!(after >= 0.9, "after SFT only {after:.3} of samples pass the checker");
+}
+
+#[test]
+fn samples_are_complete_formulas_with_the_sampled_log_probability() {
+    let cfg = MetaConfig {
+        budget: 20,
+        ..MetaConfig::default()
+    };
+    let meta = MetaOptimizer::new("household", &cfg, 1).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let samples = meta.sample(64, 0.7, &mut rng);
+    let forced = meta.sequence_logps(&samples, 0.7).unwrap();
+    for (s, f) in samples.iter().zip(&forced) {
+        assert!((s.logp - f).abs() < 1e-3, "sampled {} vs teacher-forced {f}", s.logp);
+    }
+    for s in samples {
+        let eos = meta.automaton.vocab().eos();
+        assert_eq!(s.tokens.last(), Some(&eos), "{}", s.text);
+        assert!(s.len() <= 20);
+        assert!(meta.automaton.accepts(&s.tokens[..s.len()], 20), "{}", s.text);
+        assert!(derl::syntax::parse(&s.text, &Default::default()).module.is_some());
+        assert!(s.logp <= 0.0 && s.logp.is_finite());
+    }
+    // Same seed, same samples (the run's resume relies on it).
+    let a = meta.sample(8, 1.0, &mut ChaCha8Rng::seed_from_u64(3));
+    let b = meta.sample(8, 1.0, &mut ChaCha8Rng::seed_from_u64(3));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn outer_grpo_raises_the_probability_of_the_best_formula() {
+    let cfg = MetaConfig {
+        sft_samples: 200,
+        sft_steps: 40,
+        learning_rate: 0.01,
+        ..MetaConfig::default()
+    };
+    let mut meta = MetaOptimizer::new("household", &cfg, 3).unwrap();
+    let compiler = corpus::household_compiler();
+    let (data, _) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, 3);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    meta.sft(&data, &mut rng).unwrap();
+    let group = meta.sample(6, 1.0, &mut rng);
+    let scores: Vec<f64> = (0..6).map(|i| if i == 2 { 1.0 } else { 0.0 }).collect();
+    let logp = |m: &MetaOptimizer| m.sequence_logps(&group, 1.0).unwrap();
+    let before = logp(&meta);
+    for _ in 0..5 {
+        let st = meta.update(&group, &scores).unwrap();
+        assert!(st.loss.is_finite());
+    }
+    let after = logp(&meta);
+    assert!(after[2] > before[2], "{before:?} -> {after:?}");
+    // Equal scores give zero advantages: the step is only the KL pull.
+    let st = meta.update(&group, &[0.5; 6]).unwrap();
+    assert_eq!(st.mean_abs_advantage, 0.0);
+}
