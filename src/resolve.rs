@@ -478,10 +478,12 @@ impl Lowerer<'_> {
                     self.push(Op::Binary(*op, a, b), span)
                 }
                 ExprKind::Call(f, args) => {
-                    let mut xs = Vec::with_capacity(args.len());
-                    for a in args {
-                        xs.push(arg!(a));
-                    }
+                    // Not `arg!`: its `continue` would only skip this argument.
+                    let xs: Option<Vec<NodeId>> = args.iter().map(|a| get(&self.map, a)).collect();
+                    let Some(xs) = xs else {
+                        ok = false;
+                        continue;
+                    };
                     match f {
                         Func::Min | Func::Max => {
                             let mut acc = xs[0];
