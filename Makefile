@@ -2,6 +2,7 @@
 # Both set up everything themselves (libtorch in a project-local venv on first use).
 
 SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
 VENV ?= $(CURDIR)/.venv
 # tch/torch-sys find libtorch through this python (scripts/setup-libtorch.sh).
 TORCH_ENV = LIBTORCH_USE_PYTORCH=1 VIRTUAL_ENV=$(VENV) PATH="$(VENV)/bin:$$PATH"
