@@ -24,7 +24,7 @@ fn sft_makes_at_least_90_percent_of_samples_pass_the_checker() {
     let mut meta = MetaOptimizer::new("household", &cfg, 7).unwrap();
     let compiler = corpus::household_compiler();
     let before = accepted_share(&meta, 200, 1);
-    let (data, stats) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, 3);
+    let (data, stats) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, cfg.sft_lint_free, 3);
     assert!(stats.examples >= 4, "{stats:?}");
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     meta.sft(&data, &mut rng).unwrap();
@@ -70,7 +70,7 @@ fn outer_grpo_raises_the_probability_of_the_best_formula() {
     };
     let mut meta = MetaOptimizer::new("household", &cfg, 3).unwrap();
     let compiler = corpus::household_compiler();
-    let (data, _) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, 3);
+    let (data, _) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, cfg.sft_lint_free, 3);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     meta.sft(&data, &mut rng).unwrap();
     let group = meta.sample(6, 1.0, &mut rng);

@@ -110,7 +110,7 @@ pub fn household_compiler() -> derl::Compiler {
 pub struct CorpusStats {
     /// Automaton samples drawn.
     pub drawn: usize,
-    /// Of those, accepted by the checker (and kept, deduplicated).
+    /// Of those, accepted by the checker and kept (distinct; lint-free when asked).
     pub accepted: usize,
     /// Example formulas included (each repeated).
     pub examples: usize,
@@ -118,8 +118,10 @@ pub struct CorpusStats {
     pub size: usize,
 }
 
-/// The SFT corpus: the examples (repeated so they are ~10% of it) plus
-/// distinct automaton samples within `budget` that the checker accepts.
+/// The SFT corpus: the examples (repeated so they are ~20% of it) plus
+/// distinct automaton samples within `budget` that the checker accepts —
+/// with `lint_free`, only those without any warning (not hackable, not
+/// constant, not anti-aligned, no veto chain, no amplification).
 /// Uniform automaton samples are the search space's own shape; the filter
 /// teaches the model which of them the checker lets through.
 pub fn build(
@@ -127,6 +129,7 @@ pub fn build(
     compiler: &derl::Compiler,
     samples: usize,
     budget: u32,
+    lint_free: bool,
     seed: u64,
 ) -> (Vec<Vec<TokenId>>, CorpusStats) {
     let mut rng = DerlRng::new(seed);
@@ -143,7 +146,7 @@ pub fn build(
             continue;
         }
         let (report, _) = check_formula(compiler, "<sft>", &text);
-        if report.accepted {
+        if report.accepted && (!lint_free || report.lints.is_empty()) {
             corpus.push(ids);
         }
     }
@@ -159,7 +162,7 @@ pub fn build(
         })
         .collect();
     stats.examples = examples.len();
-    let reps = (corpus.len() / 10 / examples.len().max(1)).max(1);
+    let reps = (corpus.len() / 4 / examples.len().max(1)).max(1);
     for e in &examples {
         for _ in 0..reps {
             corpus.push(e.clone());

@@ -48,6 +48,8 @@ pub struct MetaConfig {
     /// SFT: automaton samples to draw for the corpus (those the checker
     /// accepts are kept).
     pub sft_samples: usize,
+    /// SFT: keep only automaton samples without any checker warning.
+    pub sft_lint_free: bool,
     /// SFT: optimisation steps.
     pub sft_steps: usize,
     /// SFT: sequences per step.
@@ -74,6 +76,7 @@ impl Default for MetaConfig {
             budget: 32,
             temperature: 1.0,
             sft_samples: 1500,
+            sft_lint_free: true,
             sft_steps: 300,
             sft_batch: 64,
             sft_learning_rate: 0.005,

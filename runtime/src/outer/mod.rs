@@ -108,7 +108,7 @@ pub struct SftReport {
     pub checked: usize,
     /// Share of those the checker accepted.
     pub acceptance: f64,
-    /// Share of uniform automaton samples the checker accepted (the baseline).
+    /// Share of uniform automaton samples kept for the corpus.
     pub uniform_acceptance: f64,
     /// Wall seconds.
     pub seconds: f64,
@@ -220,6 +220,9 @@ pub fn stream(seed: u64, stream: u64) -> u64 {
 struct Log {
     json: bool,
     quiet: bool,
+    /// Bars only on a terminal; text lines go to plain stderr otherwise
+    /// (indicatif drops `println` on a hidden target).
+    tty: bool,
     multi: MultiProgress,
     file: Mutex<std::fs::File>,
 }
@@ -232,7 +235,8 @@ impl Log {
             .append(true)
             .open(&p)
             .with_context(|| format!("opening {}", p.display()))?;
-        let multi = if quiet || json {
+        let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let multi = if quiet || json || !tty {
             MultiProgress::with_draw_target(ProgressDrawTarget::hidden())
         } else {
             MultiProgress::with_draw_target(ProgressDrawTarget::stderr())
@@ -240,6 +244,7 @@ impl Log {
         Ok(Log {
             json,
             quiet,
+            tty,
             multi,
             file: Mutex::new(file),
         })
@@ -254,8 +259,10 @@ impl Log {
         }
         if self.json {
             println!("{line}");
-        } else if !self.quiet {
+        } else if !self.quiet && self.tty {
             let _ = self.multi.println(text.as_ref());
+        } else if !self.quiet {
+            eprintln!("{}", text.as_ref());
         }
     }
 
@@ -293,6 +300,9 @@ fn short(text: &str, n: usize) -> String {
 
 /// Entry point of `derl run`.
 pub fn main(args: RunArgs) -> Result<()> {
+    // The Meta-Optimizer runs on this thread between inner runs; libtorch's
+    // OpenMP pool would otherwise spin against the inner runs for the cores.
+    tch::set_num_threads(1);
     let (dir, cfg, fresh) = match &args.resume {
         Some(dir) => {
             let p = dir.join(files::CONFIG);
@@ -430,6 +440,7 @@ fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaO
         &compiler,
         cfg.meta.sft_samples,
         cfg.meta.budget,
+        cfg.meta.sft_lint_free,
         stream(cfg.seed, 2),
     );
     let mut rng = ChaCha8Rng::seed_from_u64(stream(cfg.seed, 3));
@@ -451,7 +462,7 @@ fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaO
     log.event(
         json!({"event": "sft", "report": sft}),
         format!(
-            "SFT: {} formulas ({} accepted of {} automaton samples + {} examples), loss {:.3}; {:.0}% of samples pass the checker (uniform: {:.0}%) [{:.1} s]",
+            "SFT: {} formulas ({} kept of {} automaton samples + {} examples), loss {:.3}; {:.0}% of samples pass the checker (uniform: {:.0}%) [{:.1} s]",
             sft.corpus.size,
             sft.corpus.accepted,
             sft.corpus.drawn,

@@ -97,7 +97,14 @@ pub fn final_protocol(
     let mut rows: Vec<(String, String, Reward, Option<std::path::PathBuf>)> = Vec::new();
     for (name, text) in &state.baselines {
         let (r, _) = Reward::compile(name, text)?;
-        rows.push((name.clone(), text.trim().to_string(), r, None));
+        // The table shows the formula, not the file's comments and `use`.
+        let formula = text
+            .lines()
+            .map(|l| l.split("//").next().unwrap_or("").trim())
+            .filter(|l| !l.is_empty() && !l.starts_with("use "))
+            .collect::<Vec<_>>()
+            .join(" ");
+        rows.push((name.clone(), formula, r, None));
     }
     if let Some(best) = &state.best {
         let compiler = crate::meta::corpus::household_compiler();
