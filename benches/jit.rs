@@ -1,7 +1,314 @@
-//! Benchmark placeholder for the jit issue; replaced by its owner.
-use criterion::{Criterion, criterion_group, criterion_main};
+//! The JIT benchmark (issue C): ns per trajectory for
+//! (a) the paper's formula over 4 primitives and (b) a 12-term formula with
+//! reductions over 50-step signals, at batch 4 096 and 1 000 000, for
+//! - `jit`: the Cranelift scorer's unchecked fast path (`score_unvalidated`),
+//! - `jit_validated`: the safe `score` (validates every value first),
+//! - `interp`: the reference interpreter (`score_unvalidated`),
+//! - `rust`: a hand-written Rust function of the same formula (the limit),
+//! - `exmex`: the exmex expression evaluator (the peer; for (b) it is handed
+//!   the reductions, computed by the hand-written Rust, as variables);
+//!
+//! and the latency of parse + check + compile per formula (`compile/*`).
+//!
+//! Run: `cargo bench -p derl --bench jit` (`make bench`). `docs/performance-jit.md`
+//! holds the table. `DERL_BENCH_QUICK=1` skips the 1 000 000 batches.
 
-fn placeholder(_c: &mut Criterion) {}
+use std::hint::black_box;
+use std::time::Duration;
 
-criterion_group!(benches, placeholder);
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use derl::generate::{Rng, value_in};
+use derl::jit::Scorer;
+use derl::{Compiler, Options, Program, SourceFile};
+use exmex::prelude::*;
+
+const PAPER: &str = "0.4 * g1 + 0.3 * g2 + 0.2 * g3 + 0.1 * g4";
+
+const TWELVE: &str = "0.3 * success - 0.1 * steps_used \
+    + 0.2 * mean(subgoal, early) + 0.3 * mean(subgoal, mid) + 0.5 * mean(subgoal, late) \
+    - 0.05 * sum(invalid, all) - 0.1 * mean(invalid, late) \
+    + 0.1 * max(explore, early) + 0.05 * mean(explore, all) \
+    - 0.02 * sum(moved, mid) + 0.1 * last(subgoal, all) + 0.05 * min(moved, late)";
+
+/// The 12-term formula for exmex, over the reductions as variables (exmex has
+/// no reductions). Same operation order as `TWELVE`.
+/// (Variable names sort alphabetically in term order; `e` alone would be
+/// exmex's Euler constant.)
+const TWELVE_EXMEX: &str = "0.3 * va - 0.1 * vb + 0.2 * vc + 0.3 * vd + 0.5 * ve - 0.05 * vf \
+    - 0.1 * vg + 0.1 * vh + 0.05 * vi - 0.02 * vj + 0.1 * vk + 0.05 * vl";
+
+const STEPS: usize = 50;
+
+fn program(domain: &str, text: &str) -> Program {
+    let c = Compiler::new(Options {
+        domain: Some(domain.into()),
+        ..Default::default()
+    });
+    c.compile(&SourceFile::new("bench.drl", text))
+        .program
+        .expect("bench formula compiles")
+}
+
+/// The hand-written paper formula, in the formula's operation order.
+fn paper_rust(g: [&[f64]; 4], out: &mut [f64]) {
+    let n = out.len();
+    let (g1, g2, g3, g4) = (&g[0][..n], &g[1][..n], &g[2][..n], &g[3][..n]);
+    for i in 0..n {
+        out[i] = 0.4 * g1[i] + 0.3 * g2[i] + 0.2 * g3[i] + 0.1 * g4[i];
+    }
+}
+
+fn mean(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        0.0
+    } else {
+        sum(x) / x.len() as f64
+    }
+}
+fn sum(x: &[f64]) -> f64 {
+    match x.split_first() {
+        None => 0.0,
+        Some((&f, rest)) => rest.iter().fold(f, |a, &v| a + v),
+    }
+}
+fn maxr(x: &[f64]) -> f64 {
+    match x.split_first() {
+        None => 0.0,
+        Some((&f, rest)) => rest.iter().fold(f, |a, &v| derl::semantics::max(a, v)),
+    }
+}
+fn minr(x: &[f64]) -> f64 {
+    match x.split_first() {
+        None => 0.0,
+        Some((&f, rest)) => rest.iter().fold(f, |a, &v| derl::semantics::min(a, v)),
+    }
+}
+
+/// The twelve reductions-and-primitives of `TWELVE` for trajectory `t`.
+fn twelve_terms(b: &Batch, t: usize) -> [f64; 12] {
+    let (s, e) = (b.offsets[t] as usize, b.offsets[t + 1] as usize);
+    let len = e - s;
+    let (t3, t23) = (len / 3, 2 * len / 3);
+    let [subgoal, invalid, moved, explore] = b.sig_cols().map(|c| &c[s..e]);
+    [
+        b.prims[0][t],
+        b.prims[1][t],
+        mean(&subgoal[..t3]),
+        mean(&subgoal[t3..t23]),
+        mean(&subgoal[t23..]),
+        sum(invalid),
+        mean(&invalid[t23..]),
+        maxr(&explore[..t3]),
+        mean(explore),
+        sum(&moved[t3..t23]),
+        subgoal.last().copied().unwrap_or(0.0),
+        minr(&moved[t23..]),
+    ]
+}
+
+/// The hand-written 12-term formula.
+fn twelve_rust(b: &Batch, out: &mut [f64]) {
+    for (t, o) in out.iter_mut().enumerate() {
+        let x = twelve_terms(b, t);
+        *o = 0.3 * x[0] - 0.1 * x[1] + 0.2 * x[2] + 0.3 * x[3] + 0.5 * x[4]
+            - 0.05 * x[5]
+            - 0.1 * x[6]
+            + 0.1 * x[7]
+            + 0.05 * x[8]
+            - 0.02 * x[9]
+            + 0.1 * x[10]
+            + 0.05 * x[11];
+    }
+}
+
+/// Columns of a benchmark batch. Signal columns 2 and 3 reuse the storage of 0
+/// and 1 (a `BatchView` may alias columns), which halves the memory of the
+/// 1 000 000 × 50-step batch.
+struct Batch {
+    prims: Vec<Vec<f64>>,
+    offsets: Vec<u32>,
+    sigs: Vec<Vec<f64>>,
+    n: usize,
+}
+
+impl Batch {
+    fn new(rng: &mut Rng, program: &Program, n: usize, steps: usize) -> Batch {
+        let prims = program
+            .primitives()
+            .iter()
+            .map(|p| {
+                (0..n)
+                    .map(|_| value_in(rng, p.range.lo, p.range.hi))
+                    .collect()
+            })
+            .collect();
+        let offsets = (0..=n).map(|t| (t * steps) as u32).collect();
+        let sigs = program
+            .signals()
+            .iter()
+            .take(2)
+            .map(|s| {
+                (0..n * steps)
+                    .map(|_| value_in(rng, s.range.lo, s.range.hi))
+                    .collect()
+            })
+            .collect();
+        Batch {
+            prims,
+            offsets,
+            sigs,
+            n,
+        }
+    }
+
+    fn sig_cols(&self) -> [&[f64]; 4] {
+        if self.sigs.is_empty() {
+            return [&[]; 4];
+        }
+        [&self.sigs[0], &self.sigs[1], &self.sigs[0], &self.sigs[1]]
+    }
+
+    fn view(&self, program: &Program) -> derl::BatchView<'_> {
+        let sigs = self.sig_cols()[..program.signals().len()].to_vec();
+        derl::BatchView::new(
+            self.n,
+            self.prims.iter().map(Vec::as_slice).collect(),
+            &self.offsets,
+            sigs,
+        )
+        .expect("bench batch is well-shaped")
+    }
+}
+
+fn same(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+fn throughput(c: &mut Criterion) {
+    let quick = std::env::var_os("DERL_BENCH_QUICK").is_some();
+    let sizes: &[usize] = if quick { &[4096] } else { &[4096, 1_000_000] };
+    let mut rng = Rng::new(42);
+    for (name, domain, text) in [
+        ("paper", "paper_math", PAPER),
+        ("twelve", "household", TWELVE),
+    ] {
+        let p = program(domain, text);
+        let scorer = Scorer::compile(&p).expect("compiles");
+        let exmex_text = if name == "paper" {
+            "0.4 * a + 0.3 * b + 0.2 * c + 0.1 * d"
+        } else {
+            TWELVE_EXMEX
+        };
+        let ex = FlatEx::<f64>::parse(exmex_text).expect("exmex parses");
+        let mut group = c.benchmark_group(name);
+        group
+            .sample_size(10)
+            .warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(2));
+        for &n in sizes {
+            let steps = if p.uses_signals() { STEPS } else { 0 };
+            let batch = Batch::new(&mut rng, &p, n, steps);
+            let view = batch.view(&p);
+            let mut out = vec![0.0; n];
+            let mut want = vec![0.0; n];
+            derl::interp::score(&p, &view, &mut want).expect("in range");
+            // Every engine computes the same bits (exmex is only close: it
+            // need not evaluate in the same order).
+            scorer.score(&view, &mut out).unwrap();
+            assert!(same(&out, &want), "jit != interp");
+            if name == "paper" {
+                let g = [0, 1, 2, 3].map(|i| batch.prims[i].as_slice());
+                paper_rust(g, &mut out);
+            } else {
+                twelve_rust(&batch, &mut out);
+            }
+            assert!(same(&out, &want), "hand-written != interp");
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_function(BenchmarkId::new("jit", n), |b| {
+                b.iter(|| {
+                    scorer
+                        .score_unvalidated(black_box(&view), &mut out)
+                        .unwrap()
+                })
+            });
+            if scorer.is_simd() {
+                let scalar = Scorer::compile_with(
+                    &p,
+                    derl::jit::JitOptions {
+                        simd: false,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                group.bench_function(BenchmarkId::new("jit_scalar", n), |b| {
+                    b.iter(|| {
+                        scalar
+                            .score_unvalidated(black_box(&view), &mut out)
+                            .unwrap()
+                    })
+                });
+            }
+            group.bench_function(BenchmarkId::new("jit_validated", n), |b| {
+                b.iter(|| scorer.score(black_box(&view), &mut out).unwrap())
+            });
+            group.bench_function(BenchmarkId::new("rust", n), |b| {
+                if name == "paper" {
+                    let g = [0, 1, 2, 3].map(|i| batch.prims[i].as_slice());
+                    b.iter(|| paper_rust(black_box(g), &mut out))
+                } else {
+                    b.iter(|| twelve_rust(black_box(&batch), &mut out))
+                }
+            });
+            group.bench_function(BenchmarkId::new("exmex", n), |b| {
+                b.iter(|| {
+                    for (t, o) in out.iter_mut().enumerate() {
+                        *o = if name == "paper" {
+                            let v = [0, 1, 2, 3].map(|i| batch.prims[i][t]);
+                            ex.eval(&v).unwrap()
+                        } else {
+                            ex.eval(&twelve_terms(&batch, t)).unwrap()
+                        };
+                    }
+                })
+            });
+            group.bench_function(BenchmarkId::new("interp", n), |b| {
+                b.iter(|| derl::interp::score_unvalidated(&p, black_box(&view), &mut out).unwrap())
+            });
+        }
+        group.finish();
+    }
+}
+
+fn compile_latency(c: &mut Criterion) {
+    let mut group = c.benchmark_group("compile");
+    group
+        .sample_size(50)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    for (name, domain, text) in [
+        ("paper", "paper_math", PAPER),
+        ("twelve", "household", TWELVE),
+    ] {
+        // One `Compiler` per process, as a search loop holds one: the domain
+        // file is parsed once; every formula is parsed, checked and compiled.
+        let compiler = Compiler::new(Options {
+            domain: Some(domain.into()),
+            ..Default::default()
+        });
+        let src = SourceFile::new("bench.drl", text);
+        group.bench_function(BenchmarkId::new("parse_check_jit", name), |b| {
+            b.iter(|| {
+                let p = compiler.compile(black_box(&src)).program.unwrap();
+                Scorer::compile(&p).unwrap()
+            })
+        });
+        let p = compiler.compile(&src).program.unwrap();
+        group.bench_function(BenchmarkId::new("jit_only", name), |b| {
+            b.iter(|| Scorer::compile(black_box(&p)).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, compile_latency, throughput);
 criterion_main!(benches);

@@ -129,8 +129,8 @@ fn hand_picked_formulas_agree() {
     let mut rng = Rng::new(7);
     for (c, text) in cases {
         let p = program(c, text);
-        for simd in [true, false] {
-            let s = Scorer::compile_with(&p, JitOptions { simd }).unwrap();
+        for (simd, optimize) in [(true, false), (false, false), (true, true), (false, true)] {
+            let s = Scorer::compile_with(&p, JitOptions { simd, optimize }).unwrap();
             for n in [0, 1, 2, 3, 4, 5, 7, 8, 9, 33] {
                 let b = generate::batch(&mut rng, &p, n, 12);
                 check(&p, &s, &b, text);

@@ -28,11 +28,13 @@ use cranelift_codegen::ir::{
 use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
 use cranelift_module::{Linkage, Module, ModuleError};
 
+use super::JitError;
 use crate::program::{BinOp, CmpOp, Func1, Op, Program, Reducer, Window};
 
-/// Vectors per iteration of the SIMD loop: two independent `f64x2` chains keep
-/// both FP ports busy and halve the loop overhead per trajectory.
-pub(crate) const UNROLL: usize = 2;
+/// Vectors per iteration of the SIMD loop. Unrolling to 2 measured no gain
+/// (the loop is bound by loads: 4 loads + 1 store per trajectory of the paper
+/// formula) and costs compile time, so one vector per iteration.
+pub(crate) const UNROLL: usize = 1;
 
 /// The signature of every scorer.
 pub(crate) fn signature(module: &dyn Module) -> Signature {
@@ -115,22 +117,25 @@ pub(crate) fn build(
     fctx: &mut FunctionBuilderContext,
     program: &Program,
     simd: bool,
-) -> Result<(), ModuleError> {
+) -> Result<(), JitError> {
+    let cg = |e: ModuleError| JitError::Codegen(e.to_string());
     let ptr = module.target_config().pointer_type();
     // Declare imports first, in node order, so the CLIF text is deterministic.
     let mut import_ids = Vec::new();
     for n in program.nodes() {
-        if let Some(name) = import_name(&n.op) {
-            if !import_ids.iter().any(|(m, _)| *m == name) {
-                let mut sig = module.make_signature();
-                let arity = if name == "derl_pow" { 2 } else { 1 };
-                for _ in 0..arity {
-                    sig.params.push(AbiParam::new(types::F64));
-                }
-                sig.returns.push(AbiParam::new(types::F64));
-                let id = module.declare_function(name, Linkage::Import, &sig)?;
-                import_ids.push((name, id));
+        if let Some(name) = import_name(&n.op)
+            && !import_ids.iter().any(|(m, _)| *m == name)
+        {
+            let mut sig = module.make_signature();
+            let arity = if name == "derl_pow" { 2 } else { 1 };
+            for _ in 0..arity {
+                sig.params.push(AbiParam::new(types::F64));
             }
+            sig.returns.push(AbiParam::new(types::F64));
+            let id = module
+                .declare_function(name, Linkage::Import, &sig)
+                .map_err(cg)?;
+            import_ids.push((name, id));
         }
     }
     let mut imports = HashMap::new();

@@ -65,11 +65,19 @@ pub struct JitOptions {
     /// Use the `f64x2` loop for straight-line formulas (default: true). The
     /// scalar loop is always used for formulas with reductions or calls.
     pub simd: bool,
+    /// Run Cranelift's optimizer (`opt_level=speed`; default: false). The
+    /// code generator already hoists batch-invariant nodes and shares window
+    /// bounds, and on the benchmark formulas the optimized code is no faster
+    /// while compiling takes about 30% longer (docs/performance-jit.md).
+    pub optimize: bool,
 }
 
 impl Default for JitOptions {
     fn default() -> Self {
-        JitOptions { simd: true }
+        JitOptions {
+            simd: true,
+            optimize: false,
+        }
     }
 }
 
@@ -116,42 +124,47 @@ impl fmt::Debug for Scorer {
     }
 }
 
-/// The host ISA, built once per process (detecting CPU features costs more
-/// than compiling a small formula).
-fn isa() -> Result<OwnedTargetIsa, JitError> {
-    static ISA: OnceLock<Result<OwnedTargetIsa, String>> = OnceLock::new();
-    ISA.get_or_init(|| {
-        let mut flags = settings::builder();
-        let set = |flags: &mut settings::Builder, k: &str, v: &str| {
-            flags.set(k, v).map_err(|e| format!("{k}={v}: {e}"))
-        };
-        set(&mut flags, "opt_level", "speed")?;
-        // cranelift-jit requires these two.
-        set(&mut flags, "use_colocated_libcalls", "false")?;
-        set(&mut flags, "is_pic", "false")?;
-        // Scorers never unwind (the imported functions cannot panic), and the
-        // verifier is for debug builds: both cost compile time.
-        set(&mut flags, "unwind_info", "false")?;
-        set(
-            &mut flags,
-            "enable_verifier",
-            if cfg!(debug_assertions) {
-                "true"
-            } else {
-                "false"
-            },
-        )?;
-        let builder = cranelift_native::builder().map_err(|e| e.to_string())?;
-        builder
-            .finish(settings::Flags::new(flags))
-            .map_err(|e| e.to_string())
-    })
-    .clone()
-    .map_err(JitError::Host)
+/// The host ISA, built once per process and optimization level (detecting CPU
+/// features costs more than compiling a small formula).
+fn isa(optimize: bool) -> Result<OwnedTargetIsa, JitError> {
+    static ISA: [OnceLock<Result<OwnedTargetIsa, String>>; 2] = [OnceLock::new(), OnceLock::new()];
+    ISA[optimize as usize]
+        .get_or_init(|| {
+            let mut flags = settings::builder();
+            let set = |flags: &mut settings::Builder, k: &str, v: &str| {
+                flags.set(k, v).map_err(|e| format!("{k}={v}: {e}"))
+            };
+            set(
+                &mut flags,
+                "opt_level",
+                if optimize { "speed" } else { "none" },
+            )?;
+            // cranelift-jit requires these two.
+            set(&mut flags, "use_colocated_libcalls", "false")?;
+            set(&mut flags, "is_pic", "false")?;
+            // Scorers never unwind (the imported functions cannot panic), and the
+            // verifier is for debug builds: both cost compile time.
+            set(&mut flags, "unwind_info", "false")?;
+            set(
+                &mut flags,
+                "enable_verifier",
+                if cfg!(debug_assertions) {
+                    "true"
+                } else {
+                    "false"
+                },
+            )?;
+            let builder = cranelift_native::builder().map_err(|e| e.to_string())?;
+            builder
+                .finish(settings::Flags::new(flags))
+                .map_err(|e| e.to_string())
+        })
+        .clone()
+        .map_err(JitError::Host)
 }
 
-fn new_module() -> Result<JITModule, JitError> {
-    let mut jb = JITBuilder::with_isa(isa()?, default_libcall_names());
+fn new_module(optimize: bool) -> Result<JITModule, JitError> {
+    let mut jb = JITBuilder::with_isa(isa(optimize)?, default_libcall_names());
     for imp in libm::imports() {
         jb.symbol(imp.name, imp.addr);
     }
@@ -174,13 +187,17 @@ impl Scorer {
 
     /// Compiles `program`.
     pub fn compile_with(program: &Program, options: JitOptions) -> Result<Scorer, JitError> {
-        match compile_inner(program, options.simd) {
+        match compile_inner(program, options) {
             Ok(s) => Ok(s),
             // A target without the vector instructions we need: scalar code is
             // always available.
-            Err(_) if options.simd && codegen::vectorizable(program) => {
-                compile_inner(program, false)
-            }
+            Err(_) if options.simd && codegen::vectorizable(program) => compile_inner(
+                program,
+                JitOptions {
+                    simd: false,
+                    ..options
+                },
+            ),
             Err(e) => Err(e),
         }
     }
@@ -286,6 +303,7 @@ impl Scorer {
             &self.inner.program,
             JitOptions {
                 simd: self.inner.simd,
+                ..JitOptions::default()
             },
         )
         .unwrap_or_else(|e| format!("; {e}\n"))
@@ -299,15 +317,14 @@ pub fn clif(program: &Program) -> Result<String, JitError> {
 
 /// The CLIF a program compiles to with `options`.
 pub fn clif_with(program: &Program, options: JitOptions) -> Result<String, JitError> {
-    let mut module = new_module()?;
+    let mut module = new_module(options.optimize)?;
     let sig = codegen::signature(&module);
     let mut func = cranelift_codegen::ir::Function::with_name_signature(
         cranelift_codegen::ir::UserFuncName::testcase(ENTRY),
         sig,
     );
     let mut fctx = FunctionBuilderContext::new();
-    codegen::build(&mut module, &mut func, &mut fctx, program, options.simd)
-        .map_err(|e| JitError::Codegen(e.to_string()))?;
+    codegen::build(&mut module, &mut func, &mut fctx, program, options.simd)?;
     let mut text = String::new();
     for (i, name) in imported_names(program).iter().enumerate() {
         text.push_str(&format!("; fn{i} = {name}\n"));
@@ -319,18 +336,19 @@ pub fn clif_with(program: &Program, options: JitOptions) -> Result<String, JitEr
 fn imported_names(program: &Program) -> Vec<&'static str> {
     let mut names = Vec::new();
     for n in program.nodes() {
-        if let Some(name) = codegen::import_name(&n.op) {
-            if !names.contains(&name) {
-                names.push(name);
-            }
+        if let Some(name) = codegen::import_name(&n.op)
+            && !names.contains(&name)
+        {
+            names.push(name);
         }
     }
     names
 }
 
-fn compile_inner(program: &Program, simd: bool) -> Result<Scorer, JitError> {
+fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitError> {
+    let simd = options.simd;
     let cg = |e: cranelift_module::ModuleError| JitError::Codegen(e.to_string());
-    let mut module = new_module()?;
+    let mut module = new_module(options.optimize)?;
     let sig = codegen::signature(&module);
     let id = module
         .declare_function(ENTRY, Linkage::Local, &sig)
@@ -340,13 +358,16 @@ fn compile_inner(program: &Program, simd: bool) -> Result<Scorer, JitError> {
         let (ctx, fctx) = &mut *c;
         ctx.clear();
         ctx.func.signature = sig;
-        let r = codegen::build(&mut module, &mut ctx.func, fctx, program, simd)
-            .and_then(|()| module.define_function(id, ctx));
+        let r = codegen::build(&mut module, &mut ctx.func, fctx, program, simd).and_then(|()| {
+            module
+                .define_function(id, ctx)
+                .map_err(|e| JitError::Codegen(e.to_string()))
+        });
         let size = ctx
             .compiled_code()
             .map_or(0, |code| code.code_info().total_size as usize);
         ctx.clear();
-        r.map_err(cg)?;
+        r?;
         Ok(size)
     })?;
     module.finalize_definitions().map_err(cg)?;
