@@ -1,14 +1,87 @@
-//! `derlc compile` (placeholder until its issue lands).
+//! `derlc compile FILE --emit clif|ast|ranges|ir`: shows a compiled form of a
+//! reward file.
+
+use std::path::PathBuf;
+
+use crate::common::{CompileFlags, compile_path};
+
+/// What to print.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Emit {
+    /// Cranelift IR of the JIT's batched scorer (before Cranelift optimizes it).
+    Clif,
+    /// The syntax tree as an S-expression.
+    Ast,
+    /// The declared input ranges and the reward range the checker proved.
+    Ranges,
+    /// The resolved program (the IR every engine reads).
+    Ir,
+}
 
 /// Arguments of `derlc compile`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input file.
-    pub file: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    flags: CompileFlags,
+    /// The form to print.
+    #[arg(long, value_enum, default_value_t = Emit::Clif)]
+    emit: Emit,
+    /// Use the scalar loop even where the `f64x2` loop applies (for `--emit clif`).
+    #[arg(long)]
+    no_simd: bool,
+    /// The reward file.
+    #[arg(value_name = "FILE")]
+    file: PathBuf,
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(_args: &Args) -> i32 {
-    eprintln!("derlc compile: not implemented yet");
-    2
+/// Runs the subcommand; 0 on success, 1 when the file has errors, 2 on I/O errors.
+pub fn run(args: &Args) -> i32 {
+    let compiled = match compile_path(&args.file, &args.flags.options()) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    if args.emit == Emit::Ast {
+        match &compiled.module {
+            Some(m) => {
+                println!("{}", derl::syntax::sexpr(m));
+                return 0;
+            }
+            None => return 1,
+        }
+    }
+    let Some(program) = &compiled.program else {
+        eprintln!("error: {} has no `reward` to compile", args.file.display());
+        return 1;
+    };
+    match args.emit {
+        Emit::Ast => unreachable!("handled above"),
+        Emit::Ir => print!("{program}"),
+        Emit::Ranges => {
+            for p in program.primitives() {
+                println!("primitive {}: [{:?}, {:?}]", p.name, p.range.lo, p.range.hi);
+            }
+            for s in program.signals() {
+                println!("signal {}: [{:?}, {:?}]", s.name, s.range.lo, s.range.hi);
+            }
+            match compiled.range() {
+                Some((lo, hi)) => println!("reward: [{lo:?}, {hi:?}]"),
+                None if compiled.report.is_none() => println!("reward: not checked"),
+                None => println!("reward: no range proven"),
+            }
+        }
+        Emit::Clif => {
+            let options = derl::jit::JitOptions {
+                simd: !args.no_simd,
+                ..Default::default()
+            };
+            match derl::jit::clif_with(program, options) {
+                Ok(text) => print!("{text}"),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 1;
+                }
+            }
+        }
+    }
+    0
 }
