@@ -11,7 +11,7 @@ FUZZ_SECONDS ?= 15
 FUZZ = $(shell rustup toolchain list 2>/dev/null | grep -q nightly && echo "cargo +nightly fuzz" || echo "RUSTC_BOOTSTRAP=1 cargo fuzz")
 FUZZ_TARGETS = parse jit_diff automaton
 
-.PHONY: all build derlc test test-rust demo bench fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
+.PHONY: all build derlc test test-rust demo bench baselines fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
 
 all: build
 
@@ -41,6 +41,12 @@ demo: build
 ## bench: criterion benchmarks (checker, JIT, automaton) and the runtime's figures
 bench: libtorch
 	$(TORCH_ENV) cargo bench --workspace
+	$(TORCH_ENV) cargo run --release -p derl-runtime --example household_bench
+
+## baselines: the household baseline tables of docs/experiments.md (4 rewards x 3 seeds)
+baselines: build
+	scripts/household-baselines.sh examples/household/inner.toml 0 1 2
+	scripts/household-baselines.sh examples/household/long.toml 0 1 2
 
 ## soundness: the long checker soundness campaign (>= 1 000 000 cases)
 soundness:
