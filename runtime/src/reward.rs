@@ -1,6 +1,6 @@
 //! Rewards: a checked reward program behind one small [`Scorer`] trait, so the
-//! engine that scores a batch (the reference interpreter today, the Cranelift
-//! JIT tomorrow) is chosen in one place: [`Reward::from_program`].
+//! engine that scores a batch (the Cranelift JIT, with the reference interpreter
+//! as the fallback) is chosen in one place: [`Reward::from_program`].
 
 use std::path::Path;
 use std::sync::Arc;
@@ -33,6 +33,28 @@ impl Scorer for Interpreted {
     fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
         derl::interp::score(&self.0, batch, out).map_err(|e| e.to_string())
     }
+}
+
+/// A Cranelift-compiled scorer: bit for bit the interpreter's results.
+struct Jitted(derl::jit::Scorer);
+
+impl Scorer for Jitted {
+    fn primitives(&self) -> Vec<String> {
+        self.0.program().primitives().iter().map(|p| p.name.clone()).collect()
+    }
+    fn signals(&self) -> Vec<String> {
+        self.0.program().signals().iter().map(|s| s.name.clone()).collect()
+    }
+    fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
+        self.0.score(batch, out).map_err(|e| e.to_string())
+    }
+}
+
+/// One compile cache per process: the bi-level loop proposes the same formula
+/// many times, and every inner run of it then shares one piece of native code.
+fn jit_cache() -> &'static derl::jit::Cache {
+    static CACHE: std::sync::OnceLock<derl::jit::Cache> = std::sync::OnceLock::new();
+    CACHE.get_or_init(derl::jit::Cache::new)
 }
 
 /// A Rust closure as a scorer (tests and benchmarks).
@@ -103,8 +125,16 @@ impl Reward {
     }
 
     /// A reward from a checked program. THE place that picks the scoring engine.
+    /// The JIT when it compiles the program (it always should); the reference
+    /// interpreter otherwise, which computes the same rewards more slowly.
     pub fn from_program(name: impl Into<String>, program: derl::Program) -> Reward {
-        Reward::new(name, Arc::new(Interpreted(program)))
+        match jit_cache().get_or_compile(&program) {
+            Ok(scorer) => Reward::new(name, Arc::new(Jitted(scorer))),
+            Err(e) => {
+                eprintln!("warning: JIT compile failed ({e}); scoring with the interpreter");
+                Reward::new(name, Arc::new(Interpreted(program)))
+            }
+        }
     }
 
     /// Compiles `text` (named `name` in diagnostics) against the household
