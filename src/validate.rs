@@ -68,8 +68,13 @@ pub enum ScoreError {
 pub fn validate(program: &Program, batch: &BatchView<'_>, out: &[f64]) -> Result<(), ScoreError> {
     validate_shape(program, batch, out)?;
     for (c, p) in program.primitives().iter().enumerate() {
-        for (t, &v) in batch.primitives()[c].iter().enumerate() {
-            check_value("primitive", &p.name, t, v, p.range.lo, p.range.hi)?;
+        let col = batch.primitives()[c];
+        // The fast path is a branch-free scan that vectorises (NaN fails both
+        // comparisons); only a failing column is walked again for the culprit.
+        if !all_in(col, p.range.lo, p.range.hi) {
+            for (t, &v) in col.iter().enumerate() {
+                check_value("primitive", &p.name, t, v, p.range.lo, p.range.hi)?;
+            }
         }
     }
     if let Some(h) = program.horizon() {
@@ -86,6 +91,11 @@ pub fn validate(program: &Program, batch: &BatchView<'_>, out: &[f64]) -> Result
     }
     for (c, s) in program.signals().iter().enumerate() {
         let col = batch.signals()[c];
+        // Steps outside every trajectory's range cannot exist (offsets end at the
+        // column's length), so one scan of the column covers every step.
+        if all_in(col, s.range.lo, s.range.hi) {
+            continue;
+        }
         for t in 0..batch.len() {
             for &v in &col[batch.steps(t)] {
                 check_value("signal", &s.name, t, v, s.range.lo, s.range.hi)?;
@@ -127,6 +137,11 @@ pub fn validate_shape(
     Ok(())
 }
 
+/// True when every value lies in `[lo, hi]` (NaN never does).
+fn all_in(col: &[f64], lo: f64, hi: f64) -> bool {
+    col.iter().fold(true, |ok, &v| ok & (v >= lo) & (v <= hi))
+}
+
 fn check_value(
     kind: &'static str,
     name: &str,
@@ -154,4 +169,67 @@ fn check_value(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::batch::BatchBuf;
+    use crate::{Options, SourceFile, compile};
+
+    fn household() -> Program {
+        let options = Options {
+            domain: Some("household".into()),
+            ..Default::default()
+        };
+        compile(
+            &SourceFile::new("v.drl", "success + mean(subgoal, all)"),
+            &options,
+        )
+        .program
+        .unwrap()
+    }
+
+    #[test]
+    fn bad_values_name_their_column_and_trajectory() {
+        let p = household();
+        let (np, ns) = (p.primitives().len(), p.signals().len());
+        let steps = |v: f64| vec![v; 3];
+        let ok = steps(0.5);
+        let mut b = BatchBuf::with_columns(np, ns);
+        let sigs: Vec<&[f64]> = (0..ns).map(|_| ok.as_slice()).collect();
+        b.push(&vec![0.5; np], &sigs);
+        let mut prims = vec![0.5; np];
+        prims[0] = f64::NAN;
+        b.push(&prims, &sigs);
+        let out = vec![0.0; 2];
+        let e = validate(&p, &b.view().unwrap(), &out).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ScoreError::NotFinite {
+                    kind: "primitive",
+                    trajectory: 1,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+
+        let mut b = BatchBuf::with_columns(np, ns);
+        b.push(&vec![0.5; np], &sigs);
+        let bad = vec![0.5, 2.0, 0.5];
+        let mut sigs2 = sigs.clone();
+        sigs2[0] = &bad;
+        b.push(&vec![0.5; np], &sigs2);
+        let e = validate(&p, &b.view().unwrap(), &out).unwrap_err();
+        assert!(
+            matches!(&e, ScoreError::OutOfRange { kind: "signal", trajectory: 1, value, .. } if *value == 2.0),
+            "{e}"
+        );
+        assert!(
+            validate(&p, &b.view().unwrap(), &[0.0]).is_err(),
+            "output length"
+        );
+    }
 }
