@@ -168,7 +168,7 @@ fn automaton_and_pest_agree_on_mutated_samples() {
     // stay valid, and both readings (CFG automaton, PEG parser) must agree on
     // every one.
     let a = syntax_automaton(&["x", "y"], &[0.0, 0.5, 1.0]);
-    let n = a.vocab().len() as usize - 1; // no EOS
+    let n = a.vocab().len() - 1; // no EOS
     let mut rng = Rng::new(3);
     let (mut yes, mut no) = (0, 0);
     for i in 0..10_000 {

@@ -381,8 +381,8 @@ impl Automaton {
                 if let Edge::Term { kind, occ, .. } = *e {
                     let class = Self::class_of(semantics, g.rule_name(node.rule), kind, occ);
                     let key = (kind, class);
-                    if !role_of.contains_key(&key) {
-                        role_of.insert(key, self.classes.len() as u16);
+                    if let std::collections::hash_map::Entry::Vacant(v) = role_of.entry(key) {
+                        v.insert(self.classes.len() as u16);
                         self.classes.push(key);
                     }
                 }
@@ -404,11 +404,11 @@ impl Automaton {
                         constant: true,
                         ..
                     } = *self.vocab.entry(hi)
+                        && a <= b
+                        && b <= 1.0
                     {
-                        if a <= b && b <= 1.0 {
-                            self.hi_masks[lo as usize * w + hi as usize / 64] |=
-                                1 << (hi as usize % 64);
-                        }
+                        self.hi_masks[lo as usize * w + hi as usize / 64] |=
+                            1 << (hi as usize % 64);
                     }
                 }
             }
@@ -759,10 +759,10 @@ impl Automaton {
         if s.finished || s.remaining == 0 {
             return Err(Rejected(id));
         }
-        if let Some(f) = self.guard_filter(s.guard) {
-            if f[id as usize / 64] >> (id as usize % 64) & 1 == 0 {
-                return Err(Rejected(id));
-            }
+        if let Some(f) = self.guard_filter(s.guard)
+            && f[id as usize / 64] >> (id as usize % 64) & 1 == 0
+        {
+            return Err(Rejected(id));
         }
         s.next_buf.clear();
         s.next_cfgs.clear();

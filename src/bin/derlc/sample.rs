@@ -31,6 +31,22 @@ pub struct Args {
     /// Also run the checker on each formula and print its verdict and range.
     #[arg(long)]
     pub check: bool,
+    /// `safe`: names in place and guards so formulas pass the checker (what
+    /// the Meta-Optimizer samples); `domain`: names in place only; `syntax`:
+    /// the grammar alone.
+    #[arg(long, value_enum, default_value_t = Mode::Safe)]
+    pub semantics: Mode,
+}
+
+/// The masks' semantic layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Grammar only.
+    Syntax,
+    /// Signals, windows and numbers in their place.
+    Domain,
+    /// `domain` plus checker-safe guards.
+    Safe,
 }
 
 /// Runs the subcommand; returns the exit code.
@@ -64,8 +80,18 @@ pub fn run(args: &Args) -> i32 {
         config.constants = c.clone();
     }
     let grammar = Grammar::reward();
-    let vocab = Vocab::new(&grammar, &prims, &sigs, &config);
-    let automaton = Automaton::new(grammar, vocab, Semantics::Domain);
+    let ranges: Vec<(String, f64, f64)> = program
+        .primitives()
+        .iter()
+        .map(|p| (p.name.clone(), p.range.lo, p.range.hi))
+        .collect();
+    let vocab = Vocab::new(&grammar, &prims, &sigs, &config).with_ranges(&ranges);
+    let semantics = match args.semantics {
+        Mode::Syntax => Semantics::Syntax,
+        Mode::Domain => Semantics::Domain,
+        Mode::Safe => Semantics::Safe,
+    };
+    let automaton = Automaton::new(grammar, vocab, semantics);
     eprintln!(
         "# domain {}: {} tokens in the vocabulary, budget {}",
         args.domain,
