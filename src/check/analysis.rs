@@ -280,19 +280,19 @@ impl<'p> Analyzer<'p> {
                         .with_help(format!("use `mean({}, ...)` instead, or declare `horizon N;` in the domain", s.name)))
                     }
                 },
-                Op::Neg(a) => num(a).map_or(Abs::Bad, |a| Abs::Num(a.neg())),
+                Op::Neg(a) => num(a).map_or(Abs::Bad, |a| Abs::Num(-a)),
                 Op::Binary(op, a, b) => match (num(a), num(b)) {
                     (Some(x), Some(y)) => match op {
-                        BinOp::Add => overflow(x.add(y), &mut err),
-                        BinOp::Sub => overflow(x.sub(y), &mut err),
-                        BinOp::Mul => overflow(x.mul(y), &mut err),
+                        BinOp::Add => overflow(x + y, &mut err),
+                        BinOp::Sub => overflow(x - y, &mut err),
+                        BinOp::Mul => overflow(x * y, &mut err),
                         BinOp::Div if y.contains_zero() => err(
                             Diagnostic::error("div-by-zero", span_of(b), "the denominator can be 0")
                                 .with_label(format!("this ranges over {}, which contains 0", show(y)))
                                 .with_secondary(span, "in this division")
                                 .with_help("keep the denominator away from 0, e.g. `x / (y + 0.01)` or `x / max(y, 0.01)`"),
                         ),
-                        BinOp::Div => overflow(x.div(y), &mut err),
+                        BinOp::Div => overflow(x / y, &mut err),
                     },
                     _ => Abs::Bad,
                 },

@@ -259,11 +259,11 @@ pub fn derivatives(program: &Program, an: &Analysis) -> Option<Derivatives> {
                         }
                     }
                     Op::Min(a, b) => dmin(val(a), dd(a), val(b), dd(b)),
-                    Op::Max(a, b) => dmin(val(a).neg(), dd(a), val(b).neg(), dd(b)),
+                    Op::Max(a, b) => dmin(-val(a), dd(a), -val(b), dd(b)),
                     Op::Clamp(x, lo, hi) => {
                         let (vx, vl, vh) = (val(x), val(lo), val(hi));
                         let m = vx.max(vl);
-                        let dm = dmin(vx.neg(), dd(x), vl.neg(), dd(lo));
+                        let dm = dmin(-vx, dd(x), -vl, dd(lo));
                         dmin(m, dm, vh, dd(hi))
                     }
                     Op::Pow(a, k) => {

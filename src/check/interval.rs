@@ -106,44 +106,6 @@ impl Interval {
         Interval::new(down(self.lo, n), up(self.hi, n))
     }
 
-    /// `-x` (exact).
-    pub fn neg(self) -> Interval {
-        Interval::new(-self.hi, -self.lo)
-    }
-
-    /// `a + b`.
-    pub fn add(self, o: Interval) -> Interval {
-        Interval::new(self.lo + o.lo, self.hi + o.hi)
-    }
-
-    /// `a - b`.
-    pub fn sub(self, o: Interval) -> Interval {
-        Interval::new(self.lo - o.hi, self.hi - o.lo)
-    }
-
-    /// `a * b` (finite operands).
-    pub fn mul(self, o: Interval) -> Interval {
-        let (a, b, c, d) = (
-            self.lo * o.lo,
-            self.lo * o.hi,
-            self.hi * o.lo,
-            self.hi * o.hi,
-        );
-        Interval::new(min4(a, b, c, d), max4(a, b, c, d))
-    }
-
-    /// `a / b`; the caller guarantees `0 ∉ b`.
-    pub fn div(self, o: Interval) -> Interval {
-        debug_assert!(!o.contains_zero());
-        let (a, b, c, d) = (
-            self.lo / o.lo,
-            self.lo / o.hi,
-            self.hi / o.lo,
-            self.hi / o.hi,
-        );
-        Interval::new(min4(a, b, c, d), max4(a, b, c, d))
-    }
-
     /// `abs(x)` (exact).
     pub fn abs(self) -> Interval {
         if self.lo >= 0.0 {
@@ -197,7 +159,7 @@ impl Interval {
     /// correctly rounded). An `exp` that overflows gives `1/inf = 0`, as in the
     /// interpreter.
     pub fn sigmoid(self) -> Interval {
-        let e = self.neg().exp();
+        let e = (-self).exp();
         let lo = 1.0 / (1.0 + e.hi);
         let hi = 1.0 / (1.0 + e.lo);
         Interval::new(lo.max(0.0), hi.min(1.0))
@@ -231,6 +193,60 @@ impl Interval {
     }
 }
 
+/// `-x` (exact).
+impl std::ops::Neg for Interval {
+    type Output = Interval;
+    fn neg(self) -> Interval {
+        Interval::new(-self.hi, -self.lo)
+    }
+}
+
+/// `a + b`.
+impl std::ops::Add for Interval {
+    type Output = Interval;
+    fn add(self, o: Interval) -> Interval {
+        Interval::new(self.lo + o.lo, self.hi + o.hi)
+    }
+}
+
+/// `a - b`.
+impl std::ops::Sub for Interval {
+    type Output = Interval;
+    fn sub(self, o: Interval) -> Interval {
+        Interval::new(self.lo - o.hi, self.hi - o.lo)
+    }
+}
+
+/// `a * b` (finite operands).
+impl std::ops::Mul for Interval {
+    type Output = Interval;
+    fn mul(self, o: Interval) -> Interval {
+        let (a, b, c, d) = (
+            self.lo * o.lo,
+            self.lo * o.hi,
+            self.hi * o.lo,
+            self.hi * o.hi,
+        );
+        Interval::new(min4(a, b, c, d), max4(a, b, c, d))
+    }
+}
+
+/// `a / b`; the caller guarantees `0 ∉ b` (the analysis reports
+/// `div-by-zero` instead of dividing).
+impl std::ops::Div for Interval {
+    type Output = Interval;
+    fn div(self, o: Interval) -> Interval {
+        debug_assert!(!o.contains_zero());
+        let (a, b, c, d) = (
+            self.lo / o.lo,
+            self.lo / o.hi,
+            self.hi / o.lo,
+            self.hi / o.hi,
+        );
+        Interval::new(min4(a, b, c, d), max4(a, b, c, d))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,12 +254,12 @@ mod tests {
     #[test]
     fn basic_ops_are_tight() {
         let a = Interval::new(1e-6, 1.0 + 1e-6);
-        let s = a.add(a);
+        let s = a + a;
         assert_eq!(s.lo, 1e-6 + 1e-6);
         assert_eq!(s.hi, (1.0 + 1e-6) + (1.0 + 1e-6));
-        let m = Interval::new(-2.0, 3.0).mul(Interval::new(-5.0, 1.0));
+        let m = Interval::new(-2.0, 3.0) * Interval::new(-5.0, 1.0);
         assert_eq!((m.lo, m.hi), (-15.0, 10.0));
-        let d = Interval::new(1.0, 2.0).div(Interval::new(-4.0, -1.0));
+        let d = Interval::new(1.0, 2.0) / Interval::new(-4.0, -1.0);
         assert_eq!((d.lo, d.hi), (-2.0, -0.25));
     }
 

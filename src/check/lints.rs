@@ -228,14 +228,14 @@ impl Ctx<'_> {
                 ),
             )
             .with_label("the sensitivity comes from here");
-            if let Op::Binary(BinOp::Div, _, b) = node.op {
-                if let Some(y) = self.an.vals[b.index()].num() {
-                    let small = if y.lo > 0.0 { y.lo } else { -y.hi };
-                    d = d.with_secondary(
-                        program.node(b).span,
-                        format!("this denominator can be as small as {}", num(small)),
-                    );
-                }
+            if let Op::Binary(BinOp::Div, _, b) = node.op
+                && let Some(y) = self.an.vals[b.index()].num()
+            {
+                let small = if y.lo > 0.0 { y.lo } else { -y.hi };
+                d = d.with_secondary(
+                    program.node(b).span,
+                    format!("this denominator can be as small as {}", num(small)),
+                );
             }
             for (p, di) in &prims {
                 d = d.with_note(format!(
@@ -382,10 +382,10 @@ impl Ctx<'_> {
         let failed = self.analyzer.run(&prims).root(program);
         prims[o] = Interval::point(orange.hi);
         let success = self.analyzer.run(&prims).root(program);
-        if let (Some(f), Some(s)) = (failed, success) {
-            if f.hi < s.lo {
-                return; // proven: every failure scores below every success
-            }
+        if let (Some(f), Some(s)) = (failed, success)
+            && f.hi < s.lo
+        {
+            return; // proven: every failure scores below every success
         }
         let mut fixed = vec![false; program.primitives().len()];
         fixed[o] = true;
@@ -439,7 +439,8 @@ impl Ctx<'_> {
             return;
         };
         let (rf, rs) = (r[0], r[1]);
-        if !(rf >= rs) {
+        // NaN cannot occur (the reward is proven finite); ties count as hackable.
+        if rf < rs {
             return;
         }
         let mut d = Diagnostic::warning(
