@@ -24,13 +24,23 @@ fn sft_makes_at_least_90_percent_of_samples_pass_the_checker() {
     let mut meta = MetaOptimizer::new("household", &cfg, 7).unwrap();
     let compiler = corpus::household_compiler();
     let before = accepted_share(&meta, 200, 1);
-    let (data, stats) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, cfg.sft_lint_free, 3);
+    let (data, stats) = corpus::build(
+        &meta.automaton,
+        &compiler,
+        cfg.sft_samples,
+        cfg.budget,
+        cfg.sft_lint_free,
+        3,
+    );
     assert!(stats.examples >= 4, "{stats:?}");
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     meta.sft(&data, &mut rng).unwrap();
     let after = accepted_share(&meta, 400, 2);
     eprintln!("checker acceptance: untrained {before:.3}, after SFT {after:.3} ({stats:?})");
-    assert!(after >= 0.9, "after SFT only {after:.3} of samples pass the checker");
+    assert!(
+        after >= 0.9,
+        "after SFT only {after:.3} of samples pass the checker"
+    );
 }
 
 #[test]
@@ -44,14 +54,26 @@ fn samples_are_complete_formulas_with_the_sampled_log_probability() {
     let samples = meta.sample(64, 0.7, &mut rng);
     let forced = meta.sequence_logps(&samples, 0.7).unwrap();
     for (s, f) in samples.iter().zip(&forced) {
-        assert!((s.logp - f).abs() < 1e-3, "sampled {} vs teacher-forced {f}", s.logp);
+        assert!(
+            (s.logp - f).abs() < 1e-3,
+            "sampled {} vs teacher-forced {f}",
+            s.logp
+        );
     }
     for s in samples {
         let eos = meta.automaton.vocab().eos();
         assert_eq!(s.tokens.last(), Some(&eos), "{}", s.text);
         assert!(s.len() <= 20);
-        assert!(meta.automaton.accepts(&s.tokens[..s.len()], 20), "{}", s.text);
-        assert!(derl::syntax::parse(&s.text, &Default::default()).module.is_some());
+        assert!(
+            meta.automaton.accepts(&s.tokens[..s.len()], 20),
+            "{}",
+            s.text
+        );
+        assert!(
+            derl::syntax::parse(&s.text, &Default::default())
+                .module
+                .is_some()
+        );
         assert!(s.logp <= 0.0 && s.logp.is_finite());
     }
     // Same seed, same samples (the run's resume relies on it).
@@ -70,7 +92,14 @@ fn outer_grpo_raises_the_probability_of_the_best_formula() {
     };
     let mut meta = MetaOptimizer::new("household", &cfg, 3).unwrap();
     let compiler = corpus::household_compiler();
-    let (data, _) = corpus::build(&meta.automaton, &compiler, cfg.sft_samples, cfg.budget, cfg.sft_lint_free, 3);
+    let (data, _) = corpus::build(
+        &meta.automaton,
+        &compiler,
+        cfg.sft_samples,
+        cfg.budget,
+        cfg.sft_lint_free,
+        3,
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     meta.sft(&data, &mut rng).unwrap();
     let group = meta.sample(6, 1.0, &mut rng);

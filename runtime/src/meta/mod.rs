@@ -198,6 +198,9 @@ impl MetaOptimizer {
     /// A fresh (untrained) Meta-Optimizer for `domain`.
     pub fn new(domain: &str, cfg: &MetaConfig, seed: u64) -> Result<MetaOptimizer> {
         cfg.validate().map_err(|e| anyhow::anyhow!(e))?;
+        // Tiny matrices: libtorch's thread pool only adds barrier spinning,
+        // and the cores belong to the inner runs.
+        tch::set_num_threads(1);
         // The `Domain` layer, not `Safe`: the Meta-Optimizer searches the
         // whole language and SFT (not a conservative mask) teaches it what
         // the checker accepts.
@@ -355,9 +358,7 @@ impl MetaOptimizer {
             }
             let seqs: Vec<&[TokenId]> = idx.iter().map(|&i| corpus[i].as_slice()).collect();
             let (targets, masks, valid) = self.batch_tensors(&seqs)?;
-            let lp = self
-                .model
-                .sequence_logp(self.domain, &targets, &masks, 1.0);
+            let lp = self.model.sequence_logp(self.domain, &targets, &masks, 1.0);
             let loss = -(lp * &valid).sum(Kind::Float) / valid.sum(Kind::Float);
             let lv = loss.double_value(&[]);
             if !lv.is_finite() {
@@ -381,11 +382,7 @@ impl MetaOptimizer {
     /// ([`grpo::grpo_loss`]), each formula's tokens weighted `1 / (len * n)`.
     pub fn update(&mut self, samples: &[Sample], scores: &[f64]) -> Result<MetaUpdateStats> {
         if samples.is_empty() || samples.len() != scores.len() {
-            bail!(
-                "{} samples but {} scores",
-                samples.len(),
-                scores.len()
-            );
+            bail!("{} samples but {} scores", samples.len(), scores.len());
         }
         let adv = grpo::advantages(scores, scores.len(), ScaleRewards::Group);
         let mean_abs = adv.iter().map(|a| a.abs()).sum::<f64>() / adv.len() as f64;

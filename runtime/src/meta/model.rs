@@ -128,7 +128,8 @@ impl MetaModel {
     /// A frozen copy: the KL reference of the outer GRPO.
     pub fn frozen_copy(&self) -> Result<MetaModel> {
         let mut m = MetaModel::new(self.spec.clone(), 0);
-        m.vs.copy(&self.vs).context("copying Meta-Optimizer weights")?;
+        m.vs.copy(&self.vs)
+            .context("copying Meta-Optimizer weights")?;
         m.vs.freeze();
         Ok(m)
     }

@@ -213,9 +213,8 @@ pub fn run_jobs(
                         cancel: cancel.clone(),
                         evaluate_tests: job.evaluate_tests,
                     };
-                    let r = catch_unwind(AssertUnwindSafe(|| {
-                        trainer(&job.cfg, &job.reward, &opts)
-                    }));
+                    let r =
+                        catch_unwind(AssertUnwindSafe(|| trainer(&job.cfg, &job.reward, &opts)));
                     let rec = record_of(r, start.elapsed().as_secs_f64());
                     // Persist before reporting: a finished run survives a kill.
                     let _ = super::fsx::write_json(&job.out.join(RESULT_FILE), &rec);
@@ -232,9 +231,7 @@ pub fn run_jobs(
         }
     });
     out.into_iter()
-        .map(|r| {
-            r.unwrap_or_else(|| record_of(Err(Box::new("worker thread died")), 0.0))
-        })
+        .map(|r| r.unwrap_or_else(|| record_of(Err(Box::new("worker thread died")), 0.0)))
         .collect()
 }
 
@@ -295,7 +292,10 @@ mod tests {
         );
         assert!(recs.iter().all(|r| r.score == 0.0));
         assert!(recs[0].reason.as_deref().unwrap().contains("boom"));
-        assert_eq!(read_record(&dir.join("j2")).unwrap().status, Status::TimedOut);
+        assert_eq!(
+            read_record(&dir.join("j2")).unwrap().status,
+            Status::TimedOut
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -269,9 +269,11 @@ impl Log {
     fn bar(&self, len: u64, prefix: &str) -> ProgressBar {
         let b = self.multi.add(ProgressBar::new(len));
         b.set_style(
-            ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
+            ProgressStyle::with_template(
+                "{prefix:>8} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
         );
         b.set_prefix(prefix.to_string());
         b
@@ -368,7 +370,11 @@ pub fn main(args: RunArgs) -> Result<()> {
         write_leaderboard(&dir, &state)?;
         let _ = plots::outer(&dir.join(files::PLOTS), &state.history);
         outer_bar.inc(1);
-        let h = state.history.last().map(|h| (h.best, h.mean)).unwrap_or_default();
+        let h = state
+            .history
+            .last()
+            .map(|h| (h.best, h.mean))
+            .unwrap_or_default();
         outer_bar.set_message(format!(
             "best so far {:.3}",
             state.best.as_ref().map_or(0.0, |b| b.score)
@@ -449,7 +455,11 @@ fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaO
     let samples = meta.sample(checked, cfg.meta.temperature, &mut rng);
     let ok = samples
         .iter()
-        .filter(|s| corpus::check_formula(&compiler, "<sft>", &s.text).0.accepted)
+        .filter(|s| {
+            corpus::check_formula(&compiler, "<sft>", &s.text)
+                .0
+                .accepted
+        })
         .count();
     let sft = SftReport {
         uniform_acceptance: stats.accepted as f64 / stats.drawn.max(1) as f64,
@@ -549,41 +559,58 @@ fn load_checkpoint(dir: &Path, cfg: &RunConfig) -> Result<Option<(RunState, Meta
 }
 
 /// Runs jobs with one outer bar and a spinner per job in flight.
-fn run_with_bars(log: &Log, jobs: &[Job], workers: usize, limit_s: f64, what: &str) -> Vec<InnerRecord> {
+fn run_with_bars(
+    log: &Log,
+    jobs: &[Job],
+    workers: usize,
+    limit_s: f64,
+    what: &str,
+) -> Vec<InnerRecord> {
     let bar = log.bar(jobs.len() as u64, what);
     let mut spinners: HashMap<usize, ProgressBar> = HashMap::new();
-    let recs = exec::run_jobs(jobs, workers, limit_s, None, &crate::train::train, |ev| match ev {
-        Event::Started(i) => {
-            spinners.insert(
-                i,
-                log.spinner(format!("{}: {}", jobs[i].label, short(&jobs[i].reward.name, 70))),
-            );
-        }
-        Event::Finished(i, rec) => {
-            if let Some(s) = spinners.remove(&i) {
-                s.finish_and_clear();
-                log.multi.remove(&s);
+    let recs = exec::run_jobs(
+        jobs,
+        workers,
+        limit_s,
+        None,
+        &crate::train::train,
+        |ev| match ev {
+            Event::Started(i) => {
+                spinners.insert(
+                    i,
+                    log.spinner(format!(
+                        "{}: {}",
+                        jobs[i].label,
+                        short(&jobs[i].reward.name, 70)
+                    )),
+                );
             }
-            bar.inc(1);
-            log.event(
-                json!({"event": "inner", "phase": what, "label": jobs[i].label,
+            Event::Finished(i, rec) => {
+                if let Some(s) = spinners.remove(&i) {
+                    s.finish_and_clear();
+                    log.multi.remove(&s);
+                }
+                bar.inc(1);
+                log.event(
+                    json!({"event": "inner", "phase": what, "label": jobs[i].label,
                        "status": rec.status, "score": rec.score, "seconds": rec.seconds,
                        "reason": rec.reason}),
-                match rec.status {
-                    Status::Ok => format!(
-                        "  {} validation {:.3} ({:.1} s)",
-                        jobs[i].label, rec.score, rec.seconds
-                    ),
-                    _ => format!(
-                        "  {} {:?}: scores 0 ({})",
-                        jobs[i].label,
-                        rec.status,
-                        rec.reason.as_deref().unwrap_or("")
-                    ),
-                },
-            );
-        }
-    });
+                    match rec.status {
+                        Status::Ok => format!(
+                            "  {} validation {:.3} ({:.1} s)",
+                            jobs[i].label, rec.score, rec.seconds
+                        ),
+                        _ => format!(
+                            "  {} {:?}: scores 0 ({})",
+                            jobs[i].label,
+                            rec.status,
+                            rec.reason.as_deref().unwrap_or("")
+                        ),
+                    },
+                );
+            }
+        },
+    );
     bar.finish_and_clear();
     log.multi.remove(&bar);
     recs
@@ -695,7 +722,13 @@ fn iteration(
         );
         cands.push(c);
     }
-    let recs = run_with_bars(log, &jobs, cfg.workers(), cfg.outer.inner_time_limit_s, "inner");
+    let recs = run_with_bars(
+        log,
+        &jobs,
+        cfg.workers(),
+        cfg.outer.inner_time_limit_s,
+        "inner",
+    );
     for (j, rec) in recs.into_iter().enumerate() {
         let c = &mut cands[job_of[j]];
         c.score = rec.score;
@@ -724,7 +757,9 @@ fn iteration(
     // The iteration's best trained candidate (first on ties).
     let best_here = cands
         .iter()
-        .filter(|c| c.fate == Fate::Trained && c.inner.as_ref().is_some_and(|r| r.status == Status::Ok))
+        .filter(|c| {
+            c.fate == Fate::Trained && c.inner.as_ref().is_some_and(|r| r.status == Status::Ok)
+        })
         .fold(None::<&Candidate>, |b, c| match b {
             Some(b) if b.score >= c.score => Some(b),
             _ => Some(c),

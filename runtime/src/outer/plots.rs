@@ -140,7 +140,10 @@ pub fn outer(dir: &Path, history: &[IterationRecord]) -> Result<()> {
             .draw()
             .map_err(err)?;
         let lens = xs(&|h| {
-            h.candidates.iter().map(|c| c.sample.len() as f64).sum::<f64>()
+            h.candidates
+                .iter()
+                .map(|c| c.sample.len() as f64)
+                .sum::<f64>()
                 / h.candidates.len().max(1) as f64
         });
         let ymax = lens.iter().map(|p| p.1).fold(1.0, f64::max) * 1.2;

@@ -110,9 +110,17 @@ pub fn final_protocol(
         let compiler = crate::meta::corpus::household_compiler();
         let (report, reward) = crate::meta::corpus::check_formula(&compiler, "DERL", &best.text);
         let Some(reward) = reward else {
-            bail!("the best formula no longer passes the checker: {}", best.text);
+            bail!(
+                "the best formula no longer passes the checker: {}",
+                best.text
+            );
         };
-        rows.push(("DERL".into(), report.formatted.clone(), reward.clone(), None));
+        rows.push((
+            "DERL".into(),
+            report.formatted.clone(),
+            reward.clone(),
+            None,
+        ));
         if f.pop {
             let policy = dir.join(state.pop_policy.as_deref().unwrap_or(&best.policy));
             let mut pop = reward;
@@ -125,7 +133,10 @@ pub fn final_protocol(
     let mut records: Vec<Vec<Option<InnerRecord>>> = vec![vec![None; seeds.len()]; rows.len()];
     for (ri, (name, _, reward, init)) in rows.iter().enumerate() {
         for (si, &seed) in seeds.iter().enumerate() {
-            let out = dir.join(files::FINAL).join(name).join(format!("seed-{seed}"));
+            let out = dir
+                .join(files::FINAL)
+                .join(name)
+                .join(format!("seed-{seed}"));
             if let Some(rec) = exec::read_record(&out) {
                 records[ri][si] = Some(rec);
                 continue;
@@ -171,7 +182,9 @@ pub fn final_protocol(
 
 /// The markdown table: rows × L0/L1/L2 (and validation), mean ± std over seeds.
 pub fn markdown_table(t: &Table) -> String {
-    let mut s = String::from("| reward | validation | L0 | L1 | L2 | failed runs |\n|---|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| reward | validation | L0 | L1 | L2 | failed runs |\n|---|---|---|---|---|---|\n",
+    );
     for r in &t.rows {
         s.push_str(&format!("| {} |", r.name));
         for sp in SPLITS {
@@ -202,7 +215,11 @@ pub fn write(dir: &Path, cfg: &RunConfig, state: &RunState, t: &Table) -> Result
     md.push_str(&markdown_table(t));
     md.push_str("\n## Formulas\n\n");
     for r in &t.rows {
-        md.push_str(&format!("- **{}**: `{}`\n", r.name, r.formula.replace('\n', " ")));
+        md.push_str(&format!(
+            "- **{}**: `{}`\n",
+            r.name,
+            r.formula.replace('\n', " ")
+        ));
     }
     if let Some(b) = &state.best {
         md.push_str(&format!(

@@ -1,0 +1,232 @@
+//! `derl run` end to end through the binary: a run killed with SIGKILL in the
+//! middle of an outer iteration resumes from its checkpoint, reuses every
+//! inner result that had finished, completes, and — with the fixed seed and
+//! no wall-time caps — ends with exactly the scores, formulas and final table
+//! of an uninterrupted run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn derl() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_derl"))
+}
+
+fn examples() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/household")
+}
+
+/// A tiny run: 2 outer iterations of 4 candidates, 1-seed final protocol.
+fn tiny_config(dir: &Path) -> PathBuf {
+    let ex = examples();
+    let text = format!(
+        r#"seed = 11
+[meta]
+sft_samples = 300
+sft_steps = 40
+budget = 24
+[outer]
+iterations = 2
+candidates = 4
+population = true
+workers = 2
+inner_time_limit_s = 0
+[inner.grpo]
+max_steps = 2
+tasks_per_step = 4
+num_generations = 4
+[inner.eval]
+validation_tasks = 16
+[final]
+seeds = 1
+max_steps = 2
+test_tasks = 16
+baselines = ["{}", "{}"]
+"#,
+        ex.join("outcome.drl").display(),
+        ex.join("avg.drl").display()
+    );
+    let p = dir.join("tiny.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("derl-run-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn finished_results(run: &Path) -> Vec<(PathBuf, String)> {
+    let mut out = Vec::new();
+    let Ok(its) = std::fs::read_dir(run.join("iterations")) else {
+        return out;
+    };
+    for it in its.flatten() {
+        for c in std::fs::read_dir(it.path()).into_iter().flatten().flatten() {
+            let p = c.path().join("result.json");
+            if let Ok(t) = std::fs::read_to_string(&p) {
+                out.push((p, t));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn state(run: &Path) -> serde_json::Value {
+    let latest = std::fs::read_to_string(run.join("LATEST")).unwrap();
+    let p = run
+        .join("checkpoints")
+        .join(latest.trim())
+        .join("state.json");
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// What must agree between two runs: formulas, fates and scores per
+/// iteration, the best formula, and the final table's numbers.
+fn fingerprint(run: &Path) -> serde_json::Value {
+    let s = state(run);
+    let iters: Vec<serde_json::Value> = s["history"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| {
+            serde_json::json!(
+                h["candidates"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|c| serde_json::json!([c["sample"]["text"], c["fate"], c["score"]]))
+                    .collect::<Vec<_>>()
+            )
+        })
+        .collect();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("results.json")).unwrap()).unwrap();
+    let rows: Vec<serde_json::Value> = r["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| serde_json::json!([row["name"], row["formula"], row["splits"]]))
+        .collect();
+    serde_json::json!({"iterations": iters, "best": s["best"], "rows": rows})
+}
+
+#[test]
+fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_run() {
+    let dir = tmp("resume");
+    let cfg = tiny_config(&dir);
+
+    // The uninterrupted reference.
+    let a = dir.join("a");
+    let st = derl()
+        .args([
+            "run",
+            cfg.to_str().unwrap(),
+            "--out",
+            a.to_str().unwrap(),
+            "--quiet",
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+
+    // Kill a second run once a checkpoint exists and an inner run of the
+    // iteration in flight has finished, but before that iteration's checkpoint.
+    let b = dir.join("b");
+    let mut child = derl()
+        .args([
+            "run",
+            cfg.to_str().unwrap(),
+            "--out",
+            b.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let mut killed_with = None;
+    while start.elapsed() < Duration::from_secs(600) {
+        if let Some(st) = child.try_wait().unwrap() {
+            panic!("the run finished ({st}) before it could be killed mid-iteration");
+        }
+        if b.join("LATEST").exists() {
+            let latest = std::fs::read_to_string(b.join("LATEST")).unwrap_or_default();
+            let done: usize = latest
+                .trim()
+                .trim_start_matches("iter-")
+                .parse()
+                .unwrap_or(0);
+            let in_flight = b.join("iterations").join(format!("iter-{:03}", done + 1));
+            let finished = finished_results(&b)
+                .into_iter()
+                .filter(|(p, _)| p.starts_with(&in_flight))
+                .count();
+            if finished >= 1 && done < 2 {
+                child.kill().unwrap(); // SIGKILL on Unix
+                child.wait().unwrap();
+                killed_with = Some(finished_results(&b));
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let before = killed_with.expect("no mid-iteration moment to kill at");
+    assert!(!before.is_empty());
+
+    let st = derl()
+        .args(["run", "--resume", b.to_str().unwrap(), "--quiet"])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(b.join("results.json").exists() && b.join("results.md").exists());
+
+    // No finished inner result was lost or redone: each file is unchanged,
+    // and the resumed attempt logged that it reused it.
+    let after = finished_results(&b);
+    for (p, t) in &before {
+        let now = after.iter().find(|(q, _)| q == p).map(|x| &x.1);
+        assert_eq!(now, Some(t), "{} changed or vanished", p.display());
+    }
+    let events = std::fs::read_to_string(b.join("events.jsonl")).unwrap();
+    assert!(events.contains("\"event\":\"resume\""));
+    assert!(events.contains("\"event\":\"inner_reused\""), "{events}");
+    assert_eq!(state(&b)["attempts"], 2);
+
+    // Same seed, no wall-time caps: the same run.
+    assert_eq!(fingerprint(&a), fingerprint(&b));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_configs_are_clear_errors() {
+    let dir = tmp("bad");
+    let p = dir.join("bad.toml");
+    std::fs::write(&p, "[outer]\ncandidatez = 3\n").unwrap();
+    let out = derl()
+        .args([
+            "run",
+            p.to_str().unwrap(),
+            "--out",
+            dir.join("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("candidatez"),
+        "{err}"
+    );
+    let out = derl()
+        .args(["run", "--resume", dir.join("nope").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a `derl run` directory"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
