@@ -18,9 +18,9 @@
 //! `docs/automaton.md` for the proof sketch and the PEG/CFG argument.
 //!
 //! ```
-//! use derl::automaton::{Automaton, VocabConfig};
+//! use derl::automaton::{Automaton, Semantics, VocabConfig};
 //! use derl::generate::Rng;
-//! let a = Automaton::for_domain("paper_math", &VocabConfig::default(), Semantics::Domain).unwrap();
+//! let a = Automaton::for_domain("paper_math", &VocabConfig::default(), Semantics::Safe).unwrap();
 //! let ids = a.sample(&mut Rng::new(7), 16);
 //! let text = a.vocab().detokenize(&ids);
 //! assert!(ids.len() <= 17); // 16 tokens + EOS
