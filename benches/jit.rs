@@ -10,7 +10,7 @@
 //!
 //! and the latency of parse + check + compile per formula (`compile/*`).
 //!
-//! Run: `cargo bench -p derl --bench jit` (`make bench`). `docs/performance-jit.md`
+//! Run: `cargo bench -p derl --bench jit` (`make bench`). `docs/performance.md`
 //! holds the table. `DERL_BENCH_QUICK=1` skips the 1 000 000 batches.
 
 use std::hint::black_box;

@@ -95,9 +95,10 @@ pub fn available(dirs: &[PathBuf]) -> Vec<String> {
                 let p = e.path();
                 if p.extension().is_some_and(|x| x == "drl")
                     && let Some(stem) = p.file_stem().and_then(|s| s.to_str())
-                        && is_plain_name(stem) {
-                            names.push(stem.to_string());
-                        }
+                    && is_plain_name(stem)
+                {
+                    names.push(stem.to_string());
+                }
             }
         }
     }

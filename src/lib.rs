@@ -259,9 +259,10 @@ impl Compiler {
         }
         for item in &module.items {
             if let ItemKind::Use(n) = &item.kind
-                && !uses.iter().any(|(u, _)| *u == n.text) {
-                    uses.push((n.text.clone(), Some(n.span)));
-                }
+                && !uses.iter().any(|(u, _)| *u == n.text)
+            {
+                uses.push((n.text.clone(), Some(n.span)));
+            }
         }
         let mut scope = resolve::Scope::default();
         for (name, span) in &uses {

@@ -122,22 +122,21 @@ impl Scope {
         match d.kind {
             DeclKind::Primitive | DeclKind::OutcomePrimitive => {
                 let outcome = d.kind == DeclKind::OutcomePrimitive;
-                if outcome
-                    && let Some(prev) = self.primitives.iter().find(|p| p.outcome) {
-                        diags.push(
-                            Diagnostic::error(
-                                "duplicate-outcome",
-                                name.span,
-                                format!(
-                                    "`{}` is marked `outcome`, but `{}` already is",
-                                    name.text, prev.name
-                                ),
-                            )
-                            .with_help("a domain has one outcome primitive: the task's success")
-                            .in_file(file),
-                        );
-                        return;
-                    }
+                if outcome && let Some(prev) = self.primitives.iter().find(|p| p.outcome) {
+                    diags.push(
+                        Diagnostic::error(
+                            "duplicate-outcome",
+                            name.span,
+                            format!(
+                                "`{}` is marked `outcome`, but `{}` already is",
+                                name.text, prev.name
+                            ),
+                        )
+                        .with_help("a domain has one outcome primitive: the task's success")
+                        .in_file(file),
+                    );
+                    return;
+                }
                 self.primitives.push(Primitive {
                     name: name.text.clone(),
                     range,
@@ -370,12 +369,13 @@ pub fn lower(module: &Module, scope: &Scope, diags: &mut Vec<Diagnostic>) -> Opt
     }
     for li in lets {
         if let Some(n) = li.node
-            && reachable[n.index()] {
-                bindings.push(Binding {
-                    name: li.name.text,
-                    node: NodeId(new_id[n.index()]),
-                });
-            }
+            && reachable[n.index()]
+        {
+            bindings.push(Binding {
+                name: li.name.text,
+                node: NodeId(new_id[n.index()]),
+            });
+        }
     }
     let root = NodeId(new_id[root.index()]);
     Some(Program::new(
@@ -513,8 +513,9 @@ impl Lowerer<'_> {
                 ExprKind::Reduce { op, signal, window } => match self.reduction_signal(signal) {
                     Some(s) => {
                         if let Window::Frac(a, b) = window
-                            && !(0.0 <= *a && a <= b && *b <= 1.0) {
-                                self.diags.push(
+                            && !(0.0 <= *a && a <= b && *b <= 1.0)
+                        {
+                            self.diags.push(
                                         Diagnostic::error(
                                             "bad-window",
                                             span,
@@ -522,9 +523,9 @@ impl Lowerer<'_> {
                                         )
                                         .with_help("write `frac(a, b)` with 0 <= a <= b <= 1"),
                                     );
-                                ok = false;
-                                continue;
-                            }
+                            ok = false;
+                            continue;
+                        }
                         self.push(
                             Op::Reduce {
                                 op: *op,

@@ -279,12 +279,20 @@ fn stdlib_dirs_add_user_domains() {
     let dir = std::env::temp_dir().join(format!("derlc-stdlib-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("robot.drl"), "/// Reached the target.\noutcome primitive reached: [0, 1];\nsignal torque: [-1, 1];\nhorizon 100;\n").unwrap();
-    let f = temp("robot_reward.drl", "use robot;\nreward reached - 0.1 * mean(torque, all);\n");
+    let f = temp(
+        "robot_reward.drl",
+        "use robot;\nreward reached - 0.1 * mean(torque, all);\n",
+    );
     let without = derlc(&["check", s(&f)]);
     assert_eq!(without.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&without.stderr).contains("no domain named `robot`"));
     let with = derlc(&["check", "--stdlib", dir.to_str().unwrap(), s(&f)]);
-    assert_eq!(with.status.code(), Some(0), "{}", String::from_utf8_lossy(&with.stderr));
+    assert_eq!(
+        with.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&with.stderr)
+    );
     // A domain file is checked as declarations only.
     let dom = derlc(&["check", dir.join("robot.drl").to_str().unwrap()]);
     assert_eq!(dom.status.code(), Some(0));
@@ -294,7 +302,11 @@ fn stdlib_dirs_add_user_domains() {
     let g = temp("uses_broken.drl", "use broken;\nreward a;\n");
     let out = derlc(&["check", "--stdlib", dir.to_str().unwrap(), s(&g)]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("broken.drl:1:"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("broken.drl:1:"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

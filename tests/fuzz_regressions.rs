@@ -11,7 +11,10 @@ fn fuzz_regressions_do_not_panic() {
         let bytes = std::fs::read(&path).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         for domain in [None, Some("household"), Some("paper_math")] {
-            let options = Options { domain: domain.map(str::to_string), ..Default::default() };
+            let options = Options {
+                domain: domain.map(str::to_string),
+                ..Default::default()
+            };
             let c = compile(&SourceFile::new("r.drl", text.as_ref()), &options);
             if let Some(m) = &c.module {
                 let _ = derl::format::format_module(m);

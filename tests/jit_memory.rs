@@ -4,7 +4,7 @@
 //!
 //! The debug suite compiles 5 000 formulas; `cargo test --release --test
 //! jit_memory -- --nocapture` compiles 100 000 and prints the RSS figures quoted
-//! in `docs/performance-jit.md`.
+//! in `docs/performance.md`.
 
 use derl::jit::Cache;
 use derl::program::{Node, Op};

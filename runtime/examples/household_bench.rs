@@ -1,4 +1,4 @@
-//! Figures for docs/performance-runtime.md and docs/environments.md:
+//! Figures for docs/performance.md and docs/environments.md:
 //! raw environment steps/s, steps/s with feature encoding, scoring time of one
 //! training batch, and per-split task statistics (random and oracle play).
 //!

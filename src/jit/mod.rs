@@ -68,7 +68,7 @@ pub struct JitOptions {
     /// Run Cranelift's optimizer (`opt_level=speed`; default: false). The
     /// code generator already hoists batch-invariant nodes and shares window
     /// bounds, and on the benchmark formulas the optimized code is no faster
-    /// while compiling takes about 30% longer (docs/performance-jit.md).
+    /// while compiling takes about 30% longer (docs/performance.md).
     pub optimize: bool,
 }
 

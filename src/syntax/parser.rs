@@ -235,9 +235,10 @@ fn syntax_error(text: &str, e: pest::error::Error<Rule>) -> Diagnostic {
         });
     let expects = |s: &str| expected.iter().any(|x| x == s);
     if let Some(open) = unclosed_paren(text, pos)
-        && expects("`)`") {
-            d = d.with_secondary(open, "this `(` is not closed");
-        }
+        && expects("`)`")
+    {
+        d = d.with_secondary(open, "this `(` is not closed");
+    }
     d.help = match found_kind {
         Some(TokenKind::DocComment) => {
             Some("`///` documents a declaration; write `//` for a plain comment".into())

@@ -96,7 +96,8 @@ pub fn run(args: &Args) -> i32 {
 }
 
 fn score_jit(program: &Program, view: &derl::BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
-    let scorer = derl::jit::Scorer::compile(program).map_err(|e| format!("JIT compile failed: {e}"))?;
+    let scorer =
+        derl::jit::Scorer::compile(program).map_err(|e| format!("JIT compile failed: {e}"))?;
     scorer.score(view, out).map_err(|e| e.to_string())
 }
 
@@ -203,13 +204,14 @@ fn read_line(
             None => {}
             Some(Value::Array(xs)) => {
                 if let Some((n, other)) = steps
-                    && n != xs.len() {
-                        return Err(format!(
-                            "field `{}`: has {} steps but `{other}` has {n}; every signal needs one value per step",
-                            s.name,
-                            xs.len()
-                        ));
-                    }
+                    && n != xs.len()
+                {
+                    return Err(format!(
+                        "field `{}`: has {} steps but `{other}` has {n}; every signal needs one value per step",
+                        s.name,
+                        xs.len()
+                    ));
+                }
                 steps = Some((xs.len(), &s.name));
                 for (t, v) in xs.iter().enumerate() {
                     let x = v.as_f64().ok_or_else(|| {
@@ -234,11 +236,12 @@ fn read_line(
     }
     let n = steps.map_or(0, |(n, _)| n);
     if let Some(h) = program.horizon()
-        && n > h as usize {
-            return Err(format!(
-                "trajectory has {n} steps; the domain's horizon is {h}"
-            ));
-        }
+        && n > h as usize
+    {
+        return Err(format!(
+            "trajectory has {n} steps; the domain's horizon is {h}"
+        ));
+    }
     // Signals the reward does not read get their lower bound at every step.
     for (i, s) in program.signals().iter().enumerate() {
         if !obj.contains_key(&s.name) {
