@@ -11,7 +11,7 @@ FUZZ_SECONDS ?= 15
 FUZZ = $(shell rustup toolchain list 2>/dev/null | grep -q nightly && echo "cargo +nightly fuzz" || echo "RUSTC_BOOTSTRAP=1 cargo fuzz")
 FUZZ_TARGETS = parse jit_diff automaton
 
-.PHONY: all build derlc test test-rust demo bench baselines fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
+.PHONY: all build derlc test test-rust test-long demo bench baselines fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
 
 all: build
 
@@ -51,6 +51,10 @@ baselines: build
 ## soundness: the long checker soundness campaign (>= 1 000 000 cases)
 soundness:
 	cargo test --release -p derl --test check_soundness -- --ignored --nocapture
+
+## test-long: every long campaign: checker soundness and 2 x 10^6 automaton samples
+test-long: soundness
+	cargo test --release -p derl --test automaton_diff -- --ignored --nocapture
 
 cargo-fuzz:
 	@command -v cargo-fuzz > /dev/null || cargo install cargo-fuzz --locked
