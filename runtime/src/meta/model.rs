@@ -198,7 +198,9 @@ impl MetaModel {
             &dir.join(MODEL_SPEC),
             serde_json::to_string_pretty(&self.spec)?.as_bytes(),
         )?;
-        let tmp = dir.join(format!("{MODEL_WEIGHTS}.tmp"));
+        // tch picks the format from the extension: the temporary name must
+        // still end in `.safetensors`.
+        let tmp = dir.join(format!(".tmp.{MODEL_WEIGHTS}"));
         self.vs
             .save(&tmp)
             .with_context(|| format!("writing {}", tmp.display()))?;

@@ -352,11 +352,12 @@ pub fn main(args: RunArgs) -> Result<()> {
                     sm.0.iterations_done
                 ),
             );
-            sm
+            let (mut st, m) = sm;
+            st.attempts += 1;
+            (st, m)
         }
         None => warm_start(&dir, &cfg, &log)?,
     };
-    state.attempts += 1;
     let base_elapsed = state.elapsed_s;
 
     let outer_bar = log.bar(cfg.outer.iterations as u64, "outer");
@@ -510,7 +511,7 @@ fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaO
         ),
         baselines,
         elapsed_s: t.elapsed().as_secs_f64(),
-        attempts: 0,
+        attempts: 1,
     };
     save_checkpoint(dir, &state, &meta)?;
     Ok((state, meta))
