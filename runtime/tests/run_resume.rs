@@ -115,6 +115,9 @@ fn fingerprint(run: &Path) -> serde_json::Value {
 }
 
 #[test]
+// The child is killed and waited for on every path that does not panic; a
+// panicking test process takes its child's zombie with it.
+#[allow(clippy::zombie_processes)]
 fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_run() {
     let dir = tmp("resume");
     let cfg = tiny_config(&dir);
@@ -152,6 +155,7 @@ fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_
     let mut killed_with = None;
     while start.elapsed() < Duration::from_secs(600) {
         if let Some(st) = child.try_wait().unwrap() {
+            let _ = child.wait();
             panic!("the run finished ({st}) before it could be killed mid-iteration");
         }
         if b.join("LATEST").exists() {
@@ -174,6 +178,10 @@ fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_
             }
         }
         std::thread::sleep(Duration::from_millis(20));
+    }
+    if killed_with.is_none() {
+        let _ = child.kill();
+        let _ = child.wait();
     }
     let before = killed_with.expect("no mid-iteration moment to kill at");
     assert!(!before.is_empty());

@@ -403,7 +403,7 @@ pub fn main(args: RunArgs) -> Result<()> {
             json!({"event": "results", "rows": table.rows.iter().map(|r| json!({
                 "row": r.name, "L0": r.mean("L0"), "L1": r.mean("L1"), "L2": r.mean("L2")})).collect::<Vec<_>>(),
                 "elapsed_s": state.elapsed_s}),
-            format!("{}", results::markdown_table(&table)),
+            results::markdown_table(&table),
         );
     }
     log.event(
@@ -634,11 +634,11 @@ fn iteration(
     let mut seen: HashMap<String, (usize, usize, f64, Option<String>)> = HashMap::new();
     for h in &state.history {
         for c in &h.candidates {
-            if c.fate == Fate::Trained {
-                if let Some(k) = &c.report.canonical {
-                    seen.entry(k.clone())
-                        .or_insert((h.iteration, c.index, c.score, c.dir.clone()));
-                }
+            if c.fate == Fate::Trained
+                && let Some(k) = &c.report.canonical
+            {
+                seen.entry(k.clone())
+                    .or_insert((h.iteration, c.index, c.score, c.dir.clone()));
             }
         }
     }
@@ -660,8 +660,8 @@ fn iteration(
             inner: None,
             dir: None,
         };
-        match (reward, c.report.canonical.clone()) {
-            (Some(reward), Some(key)) => {
+        if let (Some(reward), Some(key)) = (reward, c.report.canonical.clone()) {
+            {
                 if let Some((pi, pc, score, pdir)) = seen.get(&key) {
                     c.fate = Fate::Duplicate;
                     c.score = *score;
@@ -708,7 +708,6 @@ fn iteration(
                     }
                 }
             }
-            _ => {}
         }
         let how = match c.fate {
             Fate::Rejected => format!("rejected ({})", c.report.errors.join(", ")),
@@ -737,11 +736,11 @@ fn iteration(
     }
     // In-group duplicates take their first's score once it is known.
     for i in 0..cands.len() {
-        if let (Fate::Duplicate, Some((di, dc))) = (cands[i].fate, cands[i].duplicate_of) {
-            if di == it {
-                cands[i].score = cands[dc].score;
-                cands[i].dir = cands[dc].dir.clone();
-            }
+        if let (Fate::Duplicate, Some((di, dc))) = (cands[i].fate, cands[i].duplicate_of)
+            && di == it
+        {
+            cands[i].score = cands[dc].score;
+            cands[i].dir = cands[dc].dir.clone();
         }
     }
     let dups = cands.iter().filter(|c| c.fate == Fate::Duplicate).count();
@@ -765,8 +764,10 @@ fn iteration(
             Some(b) if b.score >= c.score => Some(b),
             _ => Some(c),
         });
-    if let Some(b) = best_here {
-        if let Some(d) = &b.dir {
+    if let Some(b) = best_here
+        && let Some(d) = &b.dir
+    {
+        {
             let policy = format!("{d}/{}", crate::train::files::POLICY);
             if cfg.outer.population {
                 state.pop_policy = Some(policy.clone());

@@ -17,6 +17,9 @@ use plotters::prelude::*;
 use super::IterationRecord;
 use super::results::Table;
 
+/// A named line and its colour.
+type Series = (&'static str, Vec<(f64, f64)>, RGBColor);
+
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
 
 fn register_font() {
@@ -68,7 +71,7 @@ pub fn outer(dir: &Path, history: &[IterationRecord]) -> Result<()> {
                 (h.iteration as f64, so_far)
             })
             .collect();
-        let series: [(&str, Vec<(f64, f64)>, RGBColor); 3] = [
+        let series: [Series; 3] = [
             ("best of group", xs(&|h| h.best), BLUE),
             ("mean of group", xs(&|h| h.mean), RED),
             ("best so far", best_so_far, BLACK),
