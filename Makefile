@@ -36,7 +36,8 @@ test-rust: libtorch
 ## demo: a small end-to-end DERL run on built-in defaults
 demo: build
 	./target/release/derlc check examples/language/tour.drl examples/household/*.drl
-	./target/release/derl run examples/household/quick.toml --out runs/demo
+	./target/release/derl run examples/household/quick.toml --out runs/demo --force
+	@echo; cat runs/demo/results.md; echo; echo "plots and checkpoints: runs/demo/"
 
 ## bench: criterion benchmarks (checker, JIT, automaton) and the runtime's figures
 bench: libtorch
