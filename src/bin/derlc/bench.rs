@@ -11,16 +11,7 @@ use derl::generate::{self, Rng};
 use derl::jit::Scorer;
 use serde::Serialize;
 
-use crate::common::{CompileFlags, print_diagnostics, read_source};
-
-/// Output formats.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Format {
-    /// A few aligned lines.
-    Human,
-    /// One JSON object.
-    Json,
-}
+use crate::common::{CompileFlags, Format, print_diagnostics, read_source};
 
 /// Arguments of `derlc bench`.
 #[derive(Debug, clap::Args)]

@@ -6,16 +6,7 @@ use derl::diag::JsonDiagnostic;
 use derl::syntax::LineIndex;
 use serde::Serialize;
 
-use crate::common::{CompileFlags, print_diagnostics, read_source};
-
-/// Output formats.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Format {
-    /// rustc-style reports on stderr and one summary line per file on stdout.
-    Human,
-    /// One JSON object per file per line on stdout.
-    Json,
-}
+use crate::common::{CompileFlags, Format, print_diagnostics, read_source};
 
 /// Arguments of `derlc check`.
 #[derive(Debug, clap::Args)]

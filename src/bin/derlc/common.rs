@@ -6,6 +6,15 @@ use std::path::{Path, PathBuf};
 
 use derl::{Compiled, LintLevel, LintLevels, Options, SourceFile};
 
+/// Output formats of the reporting subcommands (`check`, `bench`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// For people: reports on stderr, a summary on stdout.
+    Human,
+    /// For tools: JSON on stdout (one object per file or per run, one per line).
+    Json,
+}
+
 /// Flags that select the domain and the lint levels.
 #[derive(Debug, Clone, clap::Args)]
 pub struct CompileFlags {
