@@ -40,10 +40,20 @@ struct Jitted(derl::jit::Scorer);
 
 impl Scorer for Jitted {
     fn primitives(&self) -> Vec<String> {
-        self.0.program().primitives().iter().map(|p| p.name.clone()).collect()
+        self.0
+            .program()
+            .primitives()
+            .iter()
+            .map(|p| p.name.clone())
+            .collect()
     }
     fn signals(&self) -> Vec<String> {
-        self.0.program().signals().iter().map(|s| s.name.clone()).collect()
+        self.0
+            .program()
+            .signals()
+            .iter()
+            .map(|s| s.name.clone())
+            .collect()
     }
     fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
         self.0.score(batch, out).map_err(|e| e.to_string())
