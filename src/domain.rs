@@ -4,7 +4,7 @@
 //! then in the standard library embedded in the binary (`stdlib/`), so `derlc`
 //! works from any directory and a project can ship domains of its own.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// The standard library, embedded at build time.
 pub const EMBEDDED: &[(&str, &str)] = &[
@@ -123,11 +123,6 @@ pub fn embedded_declaring(name: &str) -> Vec<&'static str> {
         })
         .map(|(n, _)| *n)
         .collect()
-}
-
-/// Resolves `--stdlib` arguments relative to the current directory.
-pub fn normalize_dirs(dirs: &[impl AsRef<Path>]) -> Vec<PathBuf> {
-    dirs.iter().map(|d| d.as_ref().to_path_buf()).collect()
 }
 
 #[cfg(test)]

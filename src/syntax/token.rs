@@ -355,17 +355,7 @@ pub struct LexError {
 
 /// Lexes `text` into tokens, stopping at the first error.
 pub fn lex(text: &str) -> Result<Vec<Token>, LexError> {
-    let mut out = Vec::new();
-    let mut lexer = TokenKind::lexer(text);
-    while let Some(kind) = lexer.next() {
-        let range = lexer.span();
-        let span = Span::new(range.start, range.end);
-        match kind {
-            Ok(kind) => out.push(Token { kind, span }),
-            Err(()) => return Err(LexError { span }),
-        }
-    }
-    Ok(out)
+    tokens(text).collect()
 }
 
 /// Iterates over tokens without collecting them (errors end the iteration with
