@@ -2,6 +2,9 @@
 //! (a) the paper's formula over 4 primitives and (b) a 12-term formula with
 //! reductions over 50-step signals, at batch 4 096 and 1 000 000, for
 //! - `jit`: the Cranelift scorer's unchecked fast path (`score_unvalidated`),
+//! - `jit_scalar` / `jit_unfused`: the same without the `f64x2` loop (a) or
+//!   with one loop per reduction instead of one per window (b),
+//! - `jit_optimized`: with Cranelift's optimizer,
 //! - `jit_validated`: the safe `score` (validates every value first),
 //! - `interp`: the reference interpreter (`score_unvalidated`),
 //! - `rust`: a hand-written Rust function of the same formula (the limit),
@@ -132,7 +135,13 @@ struct Batch {
 }
 
 impl Batch {
-    fn new(rng: &mut Rng, program: &Program, n: usize, steps: usize) -> Batch {
+    /// `n` trajectories of `steps(t)` steps each.
+    fn new(
+        rng: &mut Rng,
+        program: &Program,
+        n: usize,
+        mut steps: impl FnMut(&mut Rng) -> usize,
+    ) -> Batch {
         let prims = program
             .primitives()
             .iter()
@@ -142,13 +151,18 @@ impl Batch {
                     .collect()
             })
             .collect();
-        let offsets = (0..=n).map(|t| (t * steps) as u32).collect();
+        let mut offsets = vec![0u32];
+        for _ in 0..n {
+            let last = *offsets.last().expect("starts with 0");
+            offsets.push(last + steps(rng) as u32);
+        }
+        let total = *offsets.last().expect("starts with 0") as usize;
         let sigs = program
             .signals()
             .iter()
             .take(2)
             .map(|s| {
-                (0..n * steps)
+                (0..total)
                     .map(|_| value_in(rng, s.range.lo, s.range.hi))
                     .collect()
             })
@@ -188,12 +202,47 @@ fn throughput(c: &mut Criterion) {
     let quick = std::env::var_os("DERL_BENCH_QUICK").is_some();
     let sizes: &[usize] = if quick { &[4096] } else { &[4096, 1_000_000] };
     let mut rng = Rng::new(42);
-    for (name, domain, text) in [
-        ("paper", "paper_math", PAPER),
-        ("twelve", "household", TWELVE),
+    // (b) twice: every trajectory 50 steps (the case), and lengths
+    // drawn from 1..=50 (what GRPO rollouts look like: episodes end early).
+    for (name, domain, text, max_steps, ragged) in [
+        ("paper", "paper_math", PAPER, 0, false),
+        ("twelve", "household", TWELVE, STEPS, false),
+        ("twelve_ragged", "household", TWELVE, STEPS, true),
     ] {
         let p = program(domain, text);
         let scorer = Scorer::compile(&p).expect("compiles");
+        // The JIT's other code shapes, for the record (docs/performance.md).
+        let mut variants = Vec::new();
+        let default = derl::jit::JitOptions::default();
+        if scorer.is_simd() {
+            variants.push((
+                "jit_scalar",
+                derl::jit::JitOptions {
+                    simd: false,
+                    ..default
+                },
+            ));
+        }
+        if p.uses_signals() {
+            variants.push((
+                "jit_unfused",
+                derl::jit::JitOptions {
+                    fuse: false,
+                    ..default
+                },
+            ));
+        }
+        variants.push((
+            "jit_optimized",
+            derl::jit::JitOptions {
+                optimize: true,
+                ..default
+            },
+        ));
+        let variants: Vec<(&str, Scorer)> = variants
+            .into_iter()
+            .map(|(v, o)| (v, Scorer::compile_with(&p, o).expect("compiles")))
+            .collect();
         let exmex_text = if name == "paper" {
             "0.4 * a + 0.3 * b + 0.2 * c + 0.1 * d"
         } else {
@@ -206,8 +255,11 @@ fn throughput(c: &mut Criterion) {
             .warm_up_time(Duration::from_millis(500))
             .measurement_time(Duration::from_secs(2));
         for &n in sizes {
-            let steps = if p.uses_signals() { STEPS } else { 0 };
-            let batch = Batch::new(&mut rng, &p, n, steps);
+            let batch = Batch::new(&mut rng, &p, n, |rng| match (max_steps, ragged) {
+                (0, _) => 0,
+                (m, true) => 1 + rng.below(m),
+                (m, false) => m,
+            });
             let view = batch.view(&p);
             let mut out = vec![0.0; n];
             let mut want = vec![0.0; n];
@@ -231,21 +283,11 @@ fn throughput(c: &mut Criterion) {
                         .unwrap()
                 })
             });
-            if scorer.is_simd() {
-                let scalar = Scorer::compile_with(
-                    &p,
-                    derl::jit::JitOptions {
-                        simd: false,
-                        ..Default::default()
-                    },
-                )
-                .unwrap();
-                group.bench_function(BenchmarkId::new("jit_scalar", n), |b| {
-                    b.iter(|| {
-                        scalar
-                            .score_unvalidated(black_box(&view), &mut out)
-                            .unwrap()
-                    })
+            for (v, s) in &variants {
+                s.score(&view, &mut out).unwrap();
+                assert!(same(&out, &want), "{v} != interp");
+                group.bench_function(BenchmarkId::new(*v, n), |b| {
+                    b.iter(|| s.score_unvalidated(black_box(&view), &mut out).unwrap())
                 });
             }
             group.bench_function(BenchmarkId::new("jit_validated", n), |b| {

@@ -129,8 +129,13 @@ fn hand_picked_formulas_agree() {
     let mut rng = Rng::new(7);
     for (c, text) in cases {
         let p = program(c, text);
-        for (simd, optimize) in [(true, false), (false, false), (true, true), (false, true)] {
-            let s = Scorer::compile_with(&p, JitOptions { simd, optimize }).unwrap();
+        for bits in 0..8 {
+            let options = JitOptions {
+                simd: bits & 1 == 0,
+                fuse: bits & 2 == 0,
+                optimize: bits & 4 != 0,
+            };
+            let s = Scorer::compile_with(&p, options).unwrap();
             for n in [0, 1, 2, 3, 4, 5, 7, 8, 9, 33] {
                 let b = generate::batch(&mut rng, &p, n, 12);
                 check(&p, &s, &b, text);
@@ -157,6 +162,84 @@ fn long_trajectories_split_windows_exactly() {
         b.push(&[1.0, 0.5], &[&ones, &ones, &ones, &ones]);
     }
     check(&p, &s, &b, "window lengths");
+}
+
+#[test]
+fn fused_folds_agree_for_every_mix_of_lengths() {
+    // Fused loops start every accumulator from its operation's identity and
+    // carry up to 12 folds: neighbouring trajectories of every combination of
+    // lengths (empty ones included), up to 16 folds over one window (two
+    // loops), on uniform values, specials and all-negative-zero signals.
+    let house = compiler("household");
+    let sixteen = ["sum", "mean", "min", "max"]
+        .iter()
+        .flat_map(|r| {
+            ["subgoal", "invalid", "moved", "explore"].map(move |s| format!("{r}({s}, mid)"))
+        })
+        .collect::<Vec<_>>()
+        .join(" + ");
+    let many = "sum(subgoal, all) + mean(invalid, all) + max(moved, all) + min(explore, all) \
+         - 2 * sum(invalid, all) + mean(explore, all) - min(subgoal, all) \
+         + mean(subgoal, late) * max(subgoal, frac(0.2, 0.9)) + min(moved, early) \
+         + sum(moved, mid) + last(explore, late)";
+    // `1 / x` shows the sign of a zero, which a sum of terms would hide.
+    for text in [
+        many,
+        &sixteen,
+        "1 / sum(subgoal, all)",
+        "1 / mean(invalid, mid)",
+        "1 / max(moved, late)",
+        "1 / min(explore, early)",
+    ] {
+        let p = program(&house, text);
+        for fuse in [true, false] {
+            let options = JitOptions {
+                fuse,
+                ..Default::default()
+            };
+            let s = Scorer::compile_with(&p, options).unwrap();
+            lanes_of_every_length(&p, &s, text);
+        }
+    }
+}
+
+fn lanes_of_every_length(p: &Program, s: &Scorer, text: &str) {
+    let lengths = [0usize, 1, 2, 3, 5, 17, 50];
+    let mut rng = Rng::new(11);
+    for values in ["uniform", "specials", "negative zeros"] {
+        let mut b = BatchBuf::with_columns(2, 4);
+        let mut push = |rng: &mut Rng, steps: usize| {
+            let sigs: Vec<Vec<f64>> = (0..4)
+                .map(|_| {
+                    (0..steps)
+                        .map(|_| match values {
+                            "uniform" => generate::value_in(rng, -1.0, 1.0),
+                            "specials" => *rng.pick(SPECIALS),
+                            _ => -0.0,
+                        })
+                        .collect()
+                })
+                .collect();
+            let sigs: Vec<&[f64]> = sigs.iter().map(Vec::as_slice).collect();
+            b.push(&[1.0, 0.25], &sigs);
+        };
+        for a in lengths {
+            for c in lengths {
+                for d in lengths {
+                    for e in lengths {
+                        for steps in [a, c, d, e] {
+                            push(&mut rng, steps);
+                        }
+                    }
+                }
+            }
+        }
+        // A tail that the scalar loop scores.
+        for steps in [4, 0, 9] {
+            push(&mut rng, steps);
+        }
+        check(p, s, &b, &format!("{text} ({values})"));
+    }
 }
 
 #[test]

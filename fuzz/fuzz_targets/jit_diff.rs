@@ -47,8 +47,13 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let optimize = head[0] & 4 != 0;
-    let scorer =
-        Scorer::compile_with(&program, JitOptions { simd, optimize }).expect("JIT compiles");
+    let fuse = head[0] & 8 == 0;
+    let options = JitOptions {
+        simd,
+        fuse,
+        optimize,
+    };
+    let scorer = Scorer::compile_with(&program, options).expect("JIT compiles");
 
     // Values: 8 bytes each from the input, then in-range random ones.
     let mut words = values

@@ -10,8 +10,14 @@
 //!   from constants) once;
 //! * a straight-line formula (no reduction, no imported call) runs a loop of
 //!   `f64x2` vectors, [`UNROLL`] vectors per iteration, then a scalar tail;
-//! * every other formula runs a scalar loop, one trajectory per iteration, with
-//!   one inner loop per reduction.
+//! * every other formula runs a scalar loop, one trajectory per iteration:
+//!   the fold reductions (`sum`, `mean`, `min`, `max`) that share a window
+//!   are computed by one fused loop over its steps, with one accumulator
+//!   each; `first`/`last` are single loads.
+//!
+//! The serial left-to-right fold of every reduction is part of the semantics,
+//! so one reduction is a chain of dependent adds; a fused loop gives the CPU
+//! independent chains to overlap without changing any result (docs/jit.md).
 //!
 //! Every instruction used is bit-identical to the interpreter's operation
 //! (IEEE-754 basic operations, `sqrt`, `fabs`, `fneg`, Cranelift's `fmin`/`fmax`
@@ -23,18 +29,23 @@ use std::collections::HashMap;
 
 use cranelift_codegen::ir::condcodes::{FloatCC, IntCC};
 use cranelift_codegen::ir::{
-    self, AbiParam, Endianness, FuncRef, InstBuilder, MemFlagsData, Signature, Type, Value, types,
+    self, AbiParam, BlockArg, Endianness, FuncRef, InstBuilder, MemFlagsData, Signature, Type,
+    Value, types,
 };
 use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
 use cranelift_module::{Linkage, Module, ModuleError};
 
-use super::JitError;
+use super::{JitError, JitOptions};
 use crate::program::{BinOp, CmpOp, Func1, Op, Program, Reducer, Window};
 
 /// Vectors per iteration of the SIMD loop. Unrolling to 2 measured no gain
 /// (the loop is bound by loads: 4 loads + 1 store per trajectory of the paper
 /// formula) and costs compile time, so one vector per iteration.
 pub(crate) const UNROLL: usize = 1;
+
+/// Reductions one fused loop may carry: more accumulators would spill out of
+/// the 16 vector registers of x86-64.
+const MAX_FUSED: usize = 12;
 
 /// The signature of every scorer.
 pub(crate) fn signature(module: &dyn Module) -> Signature {
@@ -57,6 +68,12 @@ pub(crate) fn vectorizable(program: &Program) -> bool {
         Op::Call1(f, _) => matches!(f, Func1::Abs | Func1::Sqrt),
         _ => true,
     })
+}
+
+/// `sum`, `mean`, `min` and `max` fold over their window; `first` and `last`
+/// read one step.
+fn is_fold(op: Reducer) -> bool {
+    !matches!(op, Reducer::First | Reducer::Last)
 }
 
 /// The import a node calls, if any.
@@ -106,17 +123,19 @@ struct Gen<'a, 'b> {
     sig_base: Vec<Option<Value>>,
     offsets: Value,
     imports: HashMap<&'static str, FuncRef>,
+    /// Fold reductions per loop: [`MAX_FUSED`], or 1 when not fusing.
+    per_loop: usize,
 }
 
 /// Builds the scorer's body into `func` (whose signature must be
-/// [`signature`]). `simd` asks for the vector loop; it is used only when the
-/// program is [`vectorizable`].
+/// [`signature`]). `options.simd` asks for the vector loop, used only when the
+/// program is [`vectorizable`]; `options.fuse` for fused reduction loops.
 pub(crate) fn build(
     module: &mut dyn Module,
     func: &mut ir::Function,
     fctx: &mut FunctionBuilderContext,
     program: &Program,
-    simd: bool,
+    options: JitOptions,
 ) -> Result<(), JitError> {
     let cg = |e: ModuleError| JitError::Codegen(e.to_string());
     let ptr = module.target_config().pointer_type();
@@ -176,11 +195,12 @@ pub(crate) fn build(
         sig_base,
         offsets,
         imports,
+        per_loop: if options.fuse { MAX_FUSED } else { 1 },
     };
 
     // Batch-invariant nodes, computed in the entry block.
     let invariant = invariant_nodes(program);
-    let simd = simd && vectorizable(program) && cfg!(target_endian = "little");
+    let simd = options.simd && vectorizable(program) && cfg!(target_endian = "little");
     let inv_scalar = g.invariants(&invariant, Lanes::One);
     let inv_vector = if simd {
         Some(g.invariants(&invariant, Lanes::Two))
@@ -213,7 +233,8 @@ pub(crate) fn build(
             } else {
                 g.b.ins().iadd_imm_s(i, 2 * u as i64)
             };
-            let r = g.trajectory(&inv_vector, Lanes::Two, iu);
+            let mut traj = Traj::new(iu);
+            let r = g.trajectory(inv_vector.clone(), Lanes::Two, &mut traj);
             g.store(out, iu, r, Lanes::Two);
         }
         let next = g.b.ins().iadd_imm_s(i, step);
@@ -234,7 +255,7 @@ pub(crate) fn build(
     // ensures at least one trajectory remains).
     g.b.switch_to_block(scalar);
     let i = g.b.block_params(scalar)[0];
-    let r = g.trajectory(&inv_scalar, Lanes::One, i);
+    let r = g.scalar_trajectory(&inv_scalar, Traj::new(i));
     g.store(out, i, r, Lanes::One);
     let next = g.b.ins().iadd_imm_s(i, 1);
     let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, n);
@@ -276,18 +297,51 @@ impl Gen<'_, '_> {
         vals
     }
 
-    /// Emits the reward of the trajectory (or trajectories) at index `i`.
-    fn trajectory(&mut self, invariants: &[Option<Val>], lanes: Lanes, i: Value) -> Value {
-        let mut vals = invariants.to_vec();
-        let mut traj = Traj { i, steps: None };
+    /// Emits the reward of the trajectory (or `f64x2` pair) `traj`, computing
+    /// every node not already in `vals`.
+    fn trajectory(&mut self, mut vals: Vec<Option<Val>>, lanes: Lanes, traj: &mut Traj) -> Value {
         for k in 0..vals.len() {
             if vals[k].is_none() {
                 let op = self.program.nodes()[k].op;
-                vals[k] = Some(self.node(&op, &vals, lanes, Some(&mut traj)));
+                vals[k] = Some(self.node(&op, &vals, lanes, Some(traj)));
             }
         }
         let root = vals[self.program.root().index()].expect("every node is computed");
         self.num(root, lanes)
+    }
+
+    /// Emits the reward of one scalar trajectory: first its reductions (folds
+    /// fused per window), then the rest of the formula.
+    fn scalar_trajectory(&mut self, invariants: &[Option<Val>], mut traj: Traj) -> Value {
+        let mut vals = invariants.to_vec();
+        // Folds grouped by window, in node order (the CLIF is deterministic).
+        let mut classes: Vec<(Window, Vec<Fold>)> = Vec::new();
+        for (k, node) in self.program.nodes().iter().enumerate() {
+            if let Op::Reduce { op, signal, window } = node.op {
+                if is_fold(op) {
+                    let fold = Fold {
+                        node: k,
+                        op,
+                        signal,
+                    };
+                    match classes.iter_mut().find(|(w, _)| *w == window) {
+                        Some((_, folds)) => folds.push(fold),
+                        None => classes.push((window, vec![fold])),
+                    }
+                } else {
+                    vals[k] = Some(Val::Num(self.pick(op, signal, window, &mut traj)));
+                }
+            }
+        }
+        for (window, folds) in classes {
+            for chunk in folds.chunks(self.per_loop) {
+                let results = self.fused_folds(window, chunk, &mut traj);
+                for (fold, r) in chunk.iter().zip(results) {
+                    vals[fold.node] = Some(Val::Num(r));
+                }
+            }
+        }
+        self.trajectory(vals, Lanes::One, &mut traj)
     }
 
     fn store(&mut self, out: Value, i: Value, v: Value, lanes: Lanes) {
@@ -382,10 +436,8 @@ impl Gen<'_, '_> {
                 };
                 Val::Num(v)
             }
-            Op::Reduce { op, signal, window } => {
-                assert_eq!(lanes, Lanes::One, "reductions are scalar");
-                let traj = traj.expect("reductions are never invariant");
-                Val::Num(self.reduce(op, signal, window, traj))
+            Op::Reduce { .. } => {
+                unreachable!("`lanes` computes every reduction before the other nodes")
             }
             Op::Neg(a) => {
                 let x = self.num(get(a), lanes);
@@ -573,7 +625,8 @@ impl Gen<'_, '_> {
         }
     }
 
-    fn reduce(&mut self, op: Reducer, signal: u32, window: Window, traj: &mut Traj) -> Value {
+    /// `first` / `last` of a window: one load, or 0 for an empty window.
+    fn pick(&mut self, op: Reducer, signal: u32, window: Window, traj: &mut Traj) -> Value {
         let (start, _) = self.steps(traj);
         let (ws, we) = self.window(window, traj);
         let lo = self.b.ins().iadd(start, ws);
@@ -583,76 +636,146 @@ impl Gen<'_, '_> {
         self.b.append_block_param(join, types::F64);
         let zero = self.b.ins().f64const(0.0);
         let nonempty = self.b.ins().icmp(IntCC::UnsignedLessThan, lo, hi);
-        let load = |g: &mut Self, k: Value| {
-            let addr = g.elem_addr(base, k, 3);
-            g.b.ins().load(types::F64, MemFlagsData::trusted(), addr, 0)
+        let pick = self.b.create_block();
+        self.b.ins().brif(nonempty, pick, &[], join, &[zero.into()]);
+        self.b.switch_to_block(pick);
+        let k = if op == Reducer::First {
+            lo
+        } else {
+            self.b.ins().iadd_imm_s(hi, -1)
         };
-        match op {
-            Reducer::First | Reducer::Last => {
-                let pick = self.b.create_block();
-                self.b.ins().brif(nonempty, pick, &[], join, &[zero.into()]);
-                self.b.switch_to_block(pick);
-                let k = if op == Reducer::First {
-                    lo
-                } else {
-                    self.b.ins().iadd_imm_s(hi, -1)
-                };
-                let v = load(self, k);
-                self.b.ins().jump(join, &[v.into()]);
-            }
-            Reducer::Sum | Reducer::Mean | Reducer::Min | Reducer::Max => {
-                // The fold starts from the first step (not from 0: `0 + -0`
-                // is `+0`), then a do-while over the rest.
-                let init = self.b.create_block();
-                let body = self.b.create_block();
-                self.b.append_block_param(body, types::I64);
-                self.b.append_block_param(body, types::F64);
-                let done = self.b.create_block();
-                self.b.append_block_param(done, types::F64);
-                self.b.ins().brif(nonempty, init, &[], join, &[zero.into()]);
-
-                self.b.switch_to_block(init);
-                let first = load(self, lo);
-                let k1 = self.b.ins().iadd_imm_s(lo, 1);
-                let more = self.b.ins().icmp(IntCC::UnsignedLessThan, k1, hi);
-                self.b.ins().brif(
-                    more,
-                    body,
-                    &[k1.into(), first.into()],
-                    done,
-                    &[first.into()],
-                );
-
-                self.b.switch_to_block(body);
-                let k = self.b.block_params(body)[0];
-                let acc = self.b.block_params(body)[1];
-                let v = load(self, k);
-                let acc = match op {
-                    Reducer::Min => self.b.ins().fmin(acc, v),
-                    Reducer::Max => self.b.ins().fmax(acc, v),
-                    _ => self.b.ins().fadd(acc, v),
-                };
-                let k = self.b.ins().iadd_imm_s(k, 1);
-                let more = self.b.ins().icmp(IntCC::UnsignedLessThan, k, hi);
-                self.b
-                    .ins()
-                    .brif(more, body, &[k.into(), acc.into()], done, &[acc.into()]);
-
-                self.b.switch_to_block(done);
-                let acc = self.b.block_params(done)[0];
-                let r = if op == Reducer::Mean {
-                    let count = self.b.ins().isub(hi, lo);
-                    let count = self.b.ins().fcvt_from_uint(types::F64, count);
-                    self.b.ins().fdiv(acc, count)
-                } else {
-                    acc
-                };
-                self.b.ins().jump(join, &[r.into()]);
-            }
-        }
+        let v = self.load_step(base, k);
+        self.b.ins().jump(join, &[v.into()]);
         self.b.switch_to_block(join);
         self.b.block_params(join)[0]
     }
+
+    fn load_step(&mut self, base: Value, k: Value) -> Value {
+        let addr = self.elem_addr(base, k, 3);
+        self.b
+            .ins()
+            .load(types::F64, MemFlagsData::trusted(), addr, 0)
+    }
+
+    /// The fold reductions `folds`, all over `window`, of one trajectory, in
+    /// one loop over the window's steps.
+    ///
+    /// Each accumulator starts from its operation's identity (`-0.0` for
+    /// sums, `-inf` for `max`, `+inf` for `min`: `identity ⊕ x` is `x` bit
+    /// for bit, NaN and signed zeros included), so folding from the first
+    /// step computes exactly the interpreter's `fold(first, ...)`; an empty
+    /// window gives 0.
+    fn fused_folds(&mut self, window: Window, folds: &[Fold], traj: &mut Traj) -> Vec<Value> {
+        let (start, _) = self.steps(traj);
+        let (ws, we) = self.window(window, traj);
+        let lo = self.b.ins().iadd(start, ws);
+        let count = self.b.ins().isub(we, ws);
+        let ops: Vec<(Reducer, Value)> = folds
+            .iter()
+            .map(|f| {
+                let base = self.sig_base[f.signal as usize].expect("base loaded in entry");
+                (f.op, base)
+            })
+            .collect();
+        let identities: Vec<Value> = ops
+            .iter()
+            .map(|&(op, _)| {
+                let id = match op {
+                    Reducer::Min => f64::INFINITY,
+                    Reducer::Max => f64::NEG_INFINITY,
+                    _ => -0.0,
+                };
+                self.b.ins().f64const(id)
+            })
+            .collect();
+        let zero = self.b.ins().iconst(types::I64, 0);
+        let accs = self.fold_loop(lo, zero, count, &ops, identities);
+        let fzero = self.b.ins().f64const(0.0);
+        let nonempty = self.b.ins().icmp(IntCC::UnsignedLessThan, zero, count);
+        let mut count_f = None;
+        ops.iter()
+            .zip(accs)
+            .map(|(&(op, _), acc)| {
+                let v = if op == Reducer::Mean {
+                    let c = *count_f
+                        .get_or_insert_with(|| self.b.ins().fcvt_from_uint(types::F64, count));
+                    self.b.ins().fdiv(acc, c)
+                } else {
+                    acc
+                };
+                self.b.ins().select(nonempty, v, fzero)
+            })
+            .collect()
+    }
+
+    /// Emits `for j in from..to { acc[f] ⊕= signal_f[lo + j] }` for every
+    /// fold `f` and returns the accumulators after the loop.
+    fn fold_loop(
+        &mut self,
+        lo: Value,
+        from: Value,
+        to: Value,
+        ops: &[(Reducer, Value)],
+        accs: Vec<Value>,
+    ) -> Vec<Value> {
+        let body = self.b.create_block();
+        self.b.append_block_param(body, types::I64);
+        let done = self.b.create_block();
+        for _ in &accs {
+            self.b.append_block_param(body, types::F64);
+            self.b.append_block_param(done, types::F64);
+        }
+        let args = |j: Option<Value>, accs: &[Value]| -> Vec<BlockArg> {
+            j.into_iter()
+                .chain(accs.iter().copied())
+                .map(BlockArg::from)
+                .collect()
+        };
+        let any = self.b.ins().icmp(IntCC::UnsignedLessThan, from, to);
+        self.b.ins().brif(
+            any,
+            body,
+            &args(Some(from), &accs),
+            done,
+            &args(None, &accs),
+        );
+
+        self.b.switch_to_block(body);
+        let params = self.b.block_params(body).to_vec();
+        let (j, accs) = (params[0], &params[1..]);
+        let k = self.b.ins().iadd(lo, j);
+        let accs: Vec<Value> = ops
+            .iter()
+            .zip(accs)
+            .map(|(&(op, base), &acc)| {
+                let x = self.load_step(base, k);
+                match op {
+                    Reducer::Min => self.b.ins().fmin(acc, x),
+                    Reducer::Max => self.b.ins().fmax(acc, x),
+                    _ => self.b.ins().fadd(acc, x),
+                }
+            })
+            .collect();
+        let next = self.b.ins().iadd_imm_s(j, 1);
+        let more = self.b.ins().icmp(IntCC::UnsignedLessThan, next, to);
+        self.b.ins().brif(
+            more,
+            body,
+            &args(Some(next), &accs),
+            done,
+            &args(None, &accs),
+        );
+
+        self.b.switch_to_block(done);
+        self.b.block_params(done).to_vec()
+    }
+}
+
+/// A fold reduction of the program: its node, operation and signal.
+struct Fold {
+    node: usize,
+    op: Reducer,
+    signal: u32,
 }
 
 /// The trajectory being emitted.
@@ -661,6 +784,12 @@ struct Traj {
     i: Value,
     /// Its steps, once a reduction needed them.
     steps: Option<Steps>,
+}
+
+impl Traj {
+    fn new(i: Value) -> Traj {
+        Traj { i, steps: None }
+    }
 }
 
 #[cfg(test)]

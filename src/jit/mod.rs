@@ -65,6 +65,11 @@ pub struct JitOptions {
     /// Use the `f64x2` loop for straight-line formulas (default: true). The
     /// scalar loop is always used for formulas with reductions or calls.
     pub simd: bool,
+    /// Compute the fold reductions (`sum`, `mean`, `min`, `max`) that share a
+    /// window in one loop (default: true). Results are identical either way;
+    /// a fused loop carries several independent add chains, so it is faster
+    /// (docs/performance.md).
+    pub fuse: bool,
     /// Run Cranelift's optimizer (`opt_level=speed`; default: false). The
     /// code generator already hoists batch-invariant nodes and shares window
     /// bounds, and on the benchmark formulas the optimized code is no faster
@@ -76,6 +81,7 @@ impl Default for JitOptions {
     fn default() -> Self {
         JitOptions {
             simd: true,
+            fuse: true,
             optimize: false,
         }
     }
@@ -96,6 +102,7 @@ struct Inner {
     func: ScoreFn,
     program: Program,
     simd: bool,
+    fuse: bool,
     code_size: usize,
     /// Owns the code `func` points into. A `Mutex` only so that `Inner` is
     /// `Sync` (`JITModule` is `Send` but not `Sync`); it is touched only in
@@ -303,6 +310,7 @@ impl Scorer {
             &self.inner.program,
             JitOptions {
                 simd: self.inner.simd,
+                fuse: self.inner.fuse,
                 ..JitOptions::default()
             },
         )
@@ -324,7 +332,7 @@ pub fn clif_with(program: &Program, options: JitOptions) -> Result<String, JitEr
         sig,
     );
     let mut fctx = FunctionBuilderContext::new();
-    codegen::build(&mut module, &mut func, &mut fctx, program, options.simd)?;
+    codegen::build(&mut module, &mut func, &mut fctx, program, options)?;
     let mut text = String::new();
     for (i, name) in imported_names(program).iter().enumerate() {
         text.push_str(&format!("; fn{i} = {name}\n"));
@@ -358,7 +366,7 @@ fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitEr
         let (ctx, fctx) = &mut *c;
         ctx.clear();
         ctx.func.signature = sig;
-        let r = codegen::build(&mut module, &mut ctx.func, fctx, program, simd).and_then(|()| {
+        let r = codegen::build(&mut module, &mut ctx.func, fctx, program, options).and_then(|()| {
             module
                 .define_function(id, ctx)
                 .map_err(|e| JitError::Codegen(e.to_string()))
@@ -382,6 +390,7 @@ fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitEr
             func,
             program: program.clone(),
             simd: simd && codegen::vectorizable(program),
+            fuse: options.fuse,
             code_size,
             module: Mutex::new(Some(module)),
         }),
