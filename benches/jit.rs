@@ -2,12 +2,15 @@
 //! (a) the paper's formula over 4 primitives and (b) a 12-term formula with
 //! reductions over 50-step signals, at batch 4 096 and 1 000 000, for
 //! - `jit`: the Cranelift scorer's unchecked fast path (`score_unvalidated`),
-//! - `jit_scalar` / `jit_unfused`: the same without the `f64x2` loop (a) or
-//!   with one loop per reduction instead of one per window (b),
-//! - `jit_optimized`: with Cranelift's optimizer,
+//! - `jit_scalar` / `jit_optimized`: without the `f64x2` loop, or with
+//!   Cranelift's optimizer (a; by default it runs only on reduction loops),
+//! - `jit_unoptimized` / `jit_unfused`: without the optimizer, and also with
+//!   one loop per reduction instead of one per window (b),
 //! - `jit_validated`: the safe `score` (validates every value first),
 //! - `interp`: the reference interpreter (`score_unvalidated`),
 //! - `rust`: a hand-written Rust function of the same formula (the limit),
+//! - `rust_simd` (b): the formula hand-tuned with SSE2 intrinsics, four
+//!   trajectories at a time (what the best hand-written code reaches),
 //! - `exmex`: the exmex expression evaluator (the peer; for (b) it is handed
 //!   the reductions, computed by the hand-written Rust, as variables);
 //!
@@ -21,7 +24,7 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use derl::generate::{Rng, value_in};
-use derl::jit::Scorer;
+use derl::jit::{Optimize, Scorer};
 use derl::{Compiler, Options, Program, SourceFile};
 use exmex::prelude::*;
 
@@ -121,6 +124,129 @@ fn twelve_rust(b: &Batch, out: &mut [f64]) {
             - 0.02 * x[9]
             + 0.1 * x[10]
             + 0.05 * x[11];
+    }
+}
+
+/// The 12-term formula hand-tuned for this CPU family, to show where the
+/// limit lies: four trajectories of equal length at a time in two SSE2
+/// vectors (lanes are trajectories, so every fold stays left-to-right and the
+/// result is bit-identical), reductions that share a window in one loop.
+/// Groups of unequal lengths and the tail use [`twelve_terms`].
+#[cfg(target_arch = "x86_64")]
+fn twelve_rust_simd(b: &Batch, out: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let [subgoal, invalid, moved, explore] = b.sig_cols();
+    let combine = |x: [f64; 12]| {
+        0.3 * x[0] - 0.1 * x[1] + 0.2 * x[2] + 0.3 * x[3] + 0.5 * x[4] - 0.05 * x[5] - 0.1 * x[6]
+            + 0.1 * x[7]
+            + 0.05 * x[8]
+            - 0.02 * x[9]
+            + 0.1 * x[10]
+            + 0.05 * x[11]
+    };
+    let n = out.len();
+    let mut t = 0;
+    while t + 4 <= n {
+        let o = &b.offsets[t..t + 5];
+        let len = (o[1] - o[0]) as usize;
+        if o.windows(2).any(|w| (w[1] - w[0]) as usize != len) {
+            for (k, o) in out[t..t + 4].iter_mut().enumerate() {
+                *o = combine(twelve_terms(b, t + k));
+            }
+            t += 4;
+            continue;
+        }
+        let st = [o[0], o[1], o[2], o[3]].map(|x| x as usize);
+        let end = o[4] as usize;
+        assert!(end <= subgoal.len() && end <= invalid.len());
+        let (t3, t23) = (len / 3, 2 * len / 3);
+        // SAFETY: every index is `st[l] + j` with `j < len`, below
+        // `end <= col.len()` (checked above); SSE2 is baseline on x86_64.
+        let pair = |col: &[f64], j: usize, h: usize| unsafe {
+            let p = col.as_ptr();
+            _mm_loadh_pd(_mm_load_sd(p.add(st[2 * h] + j)), p.add(st[2 * h + 1] + j))
+        };
+        let splat = |x: f64| unsafe { _mm_set1_pd(x) };
+        let lanes = |v: [__m128d; 2]| -> [f64; 4] {
+            // SAFETY: two `__m128d` are four `f64`s.
+            unsafe { std::mem::transmute(v) }
+        };
+        let (z, lo, hi) = (splat(-0.0), splat(f64::NEG_INFINITY), splat(f64::INFINITY));
+        let (mut sg_e, mut ex_max) = ([z; 2], [lo; 2]);
+        let (mut sg_m, mut mv_sum) = ([z; 2], [z; 2]);
+        let (mut sg_l, mut inv_l, mut mv_min) = ([z; 2], [z; 2], [hi; 2]);
+        let (mut inv_sum, mut ex_all) = ([z; 2], [z; 2]);
+        // SAFETY (all four loops): SSE2 arithmetic on registers.
+        unsafe {
+            for j in 0..t3 {
+                for h in 0..2 {
+                    sg_e[h] = _mm_add_pd(sg_e[h], pair(subgoal, j, h));
+                    ex_max[h] = _mm_max_pd(ex_max[h], pair(explore, j, h));
+                }
+            }
+            for j in t3..t23 {
+                for h in 0..2 {
+                    sg_m[h] = _mm_add_pd(sg_m[h], pair(subgoal, j, h));
+                    mv_sum[h] = _mm_add_pd(mv_sum[h], pair(moved, j, h));
+                }
+            }
+            for j in t23..len {
+                for h in 0..2 {
+                    sg_l[h] = _mm_add_pd(sg_l[h], pair(subgoal, j, h));
+                    inv_l[h] = _mm_add_pd(inv_l[h], pair(invalid, j, h));
+                    mv_min[h] = _mm_min_pd(mv_min[h], pair(moved, j, h));
+                }
+            }
+            for j in 0..len {
+                for h in 0..2 {
+                    inv_sum[h] = _mm_add_pd(inv_sum[h], pair(invalid, j, h));
+                    ex_all[h] = _mm_add_pd(ex_all[h], pair(explore, j, h));
+                }
+            }
+        }
+        let fold =
+            |v: [__m128d; 2], count: usize| lanes(v).map(|x| if count > 0 { x } else { 0.0 });
+        let mean = |v: [__m128d; 2], count: usize| {
+            fold(v, count).map(|x| if count > 0 { x / count as f64 } else { 0.0 })
+        };
+        let (e, m, l) = (t3, t23 - t3, len - t23);
+        let terms = [
+            mean(sg_e, e),
+            mean(sg_m, m),
+            mean(sg_l, l),
+            fold(inv_sum, len),
+            mean(inv_l, l),
+            fold(ex_max, e),
+            mean(ex_all, len),
+            fold(mv_sum, m),
+            fold(mv_min, l),
+        ];
+        for k in 0..4 {
+            let last = if len > 0 {
+                subgoal[st[k] + len - 1]
+            } else {
+                0.0
+            };
+            let [a, b2, c, d, e2, f, g, h, i] = terms.map(|x| x[k]);
+            out[t + k] = combine([
+                b.prims[0][t + k],
+                b.prims[1][t + k],
+                a,
+                b2,
+                c,
+                d,
+                e2,
+                f,
+                g,
+                h,
+                last,
+                i,
+            ]);
+        }
+        t += 4;
+    }
+    for (k, o) in out.iter_mut().enumerate().skip(t) {
+        *o = combine(twelve_terms(b, k));
     }
 }
 
@@ -224,21 +350,24 @@ fn throughput(c: &mut Criterion) {
             ));
         }
         if p.uses_signals() {
-            variants.push((
-                "jit_unfused",
-                derl::jit::JitOptions {
-                    fuse: false,
-                    ..default
-                },
-            ));
-        }
-        variants.push((
-            "jit_optimized",
-            derl::jit::JitOptions {
-                optimize: true,
+            let unoptimized = derl::jit::JitOptions {
+                optimize: Optimize::Never,
                 ..default
-            },
-        ));
+            };
+            variants.push(("jit_unoptimized", unoptimized));
+            let unfused = derl::jit::JitOptions {
+                fuse: false,
+                ..unoptimized
+            };
+            variants.push(("jit_unfused", unfused));
+        }
+        if !p.uses_signals() {
+            let optimized = derl::jit::JitOptions {
+                optimize: Optimize::Always,
+                ..default
+            };
+            variants.push(("jit_optimized", optimized));
+        }
         let variants: Vec<(&str, Scorer)> = variants
             .into_iter()
             .map(|(v, o)| (v, Scorer::compile_with(&p, o).expect("compiles")))
@@ -275,6 +404,11 @@ fn throughput(c: &mut Criterion) {
                 twelve_rust(&batch, &mut out);
             }
             assert!(same(&out, &want), "hand-written != interp");
+            #[cfg(target_arch = "x86_64")]
+            if name != "paper" {
+                twelve_rust_simd(&batch, &mut out);
+                assert!(same(&out, &want), "hand-tuned != interp");
+            }
             group.throughput(Throughput::Elements(n as u64));
             group.bench_function(BenchmarkId::new("jit", n), |b| {
                 b.iter(|| {
@@ -301,6 +435,12 @@ fn throughput(c: &mut Criterion) {
                     b.iter(|| twelve_rust(black_box(&batch), &mut out))
                 }
             });
+            #[cfg(target_arch = "x86_64")]
+            if name != "paper" {
+                group.bench_function(BenchmarkId::new("rust_simd", n), |b| {
+                    b.iter(|| twelve_rust_simd(black_box(&batch), &mut out))
+                });
+            }
             group.bench_function(BenchmarkId::new("exmex", n), |b| {
                 b.iter(|| {
                     for (t, o) in out.iter_mut().enumerate() {

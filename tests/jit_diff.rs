@@ -3,7 +3,7 @@
 //! well-typed formulas from `derl::generate`, each on random in-range batches.
 
 use derl::generate::{self, GenDomain, Rng};
-use derl::jit::{JitOptions, Scorer};
+use derl::jit::{JitOptions, Optimize, Scorer};
 use derl::{BatchBuf, Compiler, Options, Program, SourceFile};
 
 fn compiler(domain: &str) -> Compiler {
@@ -129,11 +129,11 @@ fn hand_picked_formulas_agree() {
     let mut rng = Rng::new(7);
     for (c, text) in cases {
         let p = program(c, text);
-        for bits in 0..8 {
+        for bits in 0..12 {
             let options = JitOptions {
                 simd: bits & 1 == 0,
                 fuse: bits & 2 == 0,
-                optimize: bits & 4 != 0,
+                optimize: [Optimize::Never, Optimize::Loops, Optimize::Always][bits / 4],
             };
             let s = Scorer::compile_with(&p, options).unwrap();
             for n in [0, 1, 2, 3, 4, 5, 7, 8, 9, 33] {
@@ -168,8 +168,9 @@ fn long_trajectories_split_windows_exactly() {
 fn fused_folds_agree_for_every_mix_of_lengths() {
     // Fused loops start every accumulator from its operation's identity and
     // carry up to 12 folds: neighbouring trajectories of every combination of
-    // lengths (empty ones included), up to 16 folds over one window (two
-    // loops), on uniform values, specials and all-negative-zero signals.
+    // lengths (empty ones included), runs of equal lengths, up to 16 folds
+    // over one window (two loops), on uniform values, specials and
+    // all-negative-zero signals.
     let house = compiler("household");
     let sixteen = ["sum", "mean", "min", "max"]
         .iter()
@@ -192,9 +193,14 @@ fn fused_folds_agree_for_every_mix_of_lengths() {
         "1 / min(explore, early)",
     ] {
         let p = program(&house, text);
-        for fuse in [true, false] {
+        for (fuse, optimize) in [
+            (true, Optimize::Loops),
+            (true, Optimize::Never),
+            (false, Optimize::Loops),
+        ] {
             let options = JitOptions {
                 fuse,
+                optimize,
                 ..Default::default()
             };
             let s = Scorer::compile_with(&p, options).unwrap();
@@ -232,6 +238,12 @@ fn lanes_of_every_length(p: &Program, s: &Scorer, text: &str) {
                         }
                     }
                 }
+            }
+        }
+        // Runs of equal lengths: grouped, then a group that is not.
+        for steps in lengths {
+            for _ in 0..8 {
+                push(&mut rng, steps);
             }
         }
         // A tail that the scalar loop scores.

@@ -6,7 +6,7 @@
 use std::sync::OnceLock;
 
 use derl::generate::{self, GenDomain, Rng};
-use derl::jit::{JitOptions, Scorer};
+use derl::jit::{JitOptions, Optimize, Scorer};
 use derl::{BatchBuf, Compiler, Options, SourceFile};
 use libfuzzer_sys::fuzz_target;
 
@@ -46,8 +46,8 @@ fuzz_target!(|data: &[u8]| {
     else {
         return;
     };
-    let optimize = head[0] & 4 != 0;
-    let fuse = head[0] & 8 == 0;
+    let optimize = [Optimize::Loops, Optimize::Never, Optimize::Always][(head[0] >> 2) as usize % 3];
+    let fuse = head[0] & 16 == 0;
     let options = JitOptions {
         simd,
         fuse,

@@ -70,6 +70,14 @@ pub(crate) fn vectorizable(program: &Program) -> bool {
     })
 }
 
+/// True when the formula has a fold reduction, i.e. a loop over steps.
+pub(crate) fn has_folds(program: &Program) -> bool {
+    program
+        .nodes()
+        .iter()
+        .any(|n| matches!(n.op, Op::Reduce { op, .. } if is_fold(op)))
+}
+
 /// `sum`, `mean`, `min` and `max` fold over their window; `first` and `last`
 /// read one step.
 fn is_fold(op: Reducer) -> bool {
@@ -235,7 +243,7 @@ pub(crate) fn build(
             };
             let mut traj = Traj::new(iu);
             let r = g.trajectory(inv_vector.clone(), Lanes::Two, &mut traj);
-            g.store(out, iu, r, Lanes::Two);
+            g.store(out, &mut traj, r, Lanes::Two);
         }
         let next = g.b.ins().iadd_imm_s(i, step);
         let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, nv);
@@ -255,8 +263,9 @@ pub(crate) fn build(
     // ensures at least one trajectory remains).
     g.b.switch_to_block(scalar);
     let i = g.b.block_params(scalar)[0];
-    let r = g.scalar_trajectory(&inv_scalar, Traj::new(i));
-    g.store(out, i, r, Lanes::One);
+    let mut traj = Traj::new(i);
+    let r = g.scalar_trajectory(&inv_scalar, &mut traj);
+    g.store(out, &mut traj, r, Lanes::One);
     let next = g.b.ins().iadd_imm_s(i, 1);
     let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, n);
     g.b.ins().brif(more, scalar, &[next.into()], exit, &[]);
@@ -312,7 +321,7 @@ impl Gen<'_, '_> {
 
     /// Emits the reward of one scalar trajectory: first its reductions (folds
     /// fused per window), then the rest of the formula.
-    fn scalar_trajectory(&mut self, invariants: &[Option<Val>], mut traj: Traj) -> Value {
+    fn scalar_trajectory(&mut self, invariants: &[Option<Val>], traj: &mut Traj) -> Value {
         let mut vals = invariants.to_vec();
         // Folds grouped by window, in node order (the CLIF is deterministic).
         let mut classes: Vec<(Window, Vec<Fold>)> = Vec::new();
@@ -329,29 +338,47 @@ impl Gen<'_, '_> {
                         None => classes.push((window, vec![fold])),
                     }
                 } else {
-                    vals[k] = Some(Val::Num(self.pick(op, signal, window, &mut traj)));
+                    vals[k] = Some(Val::Num(self.pick(op, signal, window, traj)));
                 }
             }
         }
         for (window, folds) in classes {
             for chunk in folds.chunks(self.per_loop) {
-                let results = self.fused_folds(window, chunk, &mut traj);
+                let results = self.fused_folds(window, chunk, traj);
                 for (fold, r) in chunk.iter().zip(results) {
                     vals[fold.node] = Some(Val::Num(r));
                 }
             }
         }
-        self.trajectory(vals, Lanes::One, &mut traj)
+        self.trajectory(vals, Lanes::One, traj)
     }
 
-    fn store(&mut self, out: Value, i: Value, v: Value, lanes: Lanes) {
-        let addr = self.elem_addr(out, i, 3);
+    fn store(&mut self, out: Value, traj: &mut Traj, v: Value, lanes: Lanes) {
+        let off = self.byte_offset(traj);
+        let addr = self.b.ins().iadd(out, off);
         let flags = match lanes {
             Lanes::One => MemFlagsData::trusted(),
             // Only 8-byte aligned: `trusted` would claim 16.
             Lanes::Two => MemFlagsData::new().with_notrap(),
         };
         self.b.ins().store(flags, v, addr, 0);
+    }
+
+    /// `8 * i` for the trajectory, computed once and shared by its primitive
+    /// loads and its store (without the optimizer, nothing else would merge
+    /// them).
+    fn byte_offset(&mut self, traj: &mut Traj) -> Value {
+        if let Some(off) = traj.byte_offset {
+            return off;
+        }
+        let off = self.b.ins().ishl_imm_u(traj.i, 3);
+        let off = if self.ptr == types::I64 {
+            off
+        } else {
+            self.b.ins().ireduce(self.ptr, off)
+        };
+        traj.byte_offset = Some(off);
+        off
     }
 
     fn elem_addr(&mut self, base: Value, i: Value, shift: i64) -> Value {
@@ -422,7 +449,8 @@ impl Gen<'_, '_> {
             Op::Primitive(c) => {
                 let traj = traj.expect("primitives are never invariant");
                 let base = self.prim_base[c as usize].expect("base loaded in entry");
-                let addr = self.elem_addr(base, traj.i, 3);
+                let off = self.byte_offset(traj);
+                let addr = self.b.ins().iadd(base, off);
                 let v = match lanes {
                     Lanes::One => self
                         .b
@@ -784,11 +812,17 @@ struct Traj {
     i: Value,
     /// Its steps, once a reduction needed them.
     steps: Option<Steps>,
+    /// `8 * i`, once a primitive load or the store needed it.
+    byte_offset: Option<Value>,
 }
 
 impl Traj {
     fn new(i: Value) -> Traj {
-        Traj { i, steps: None }
+        Traj {
+            i,
+            steps: None,
+            byte_offset: None,
+        }
     }
 }
 

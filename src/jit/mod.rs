@@ -70,11 +70,8 @@ pub struct JitOptions {
     /// a fused loop carries several independent add chains, so it is faster
     /// (docs/performance.md).
     pub fuse: bool,
-    /// Run Cranelift's optimizer (`opt_level=speed`; default: false). The
-    /// code generator already hoists batch-invariant nodes and shares window
-    /// bounds, and on the benchmark formulas the optimized code is no faster
-    /// while compiling takes about 30% longer (docs/performance.md).
-    pub optimize: bool,
+    /// When to run Cranelift's optimizer (default: [`Optimize::Loops`]).
+    pub optimize: Optimize,
 }
 
 impl Default for JitOptions {
@@ -82,7 +79,33 @@ impl Default for JitOptions {
         JitOptions {
             simd: true,
             fuse: true,
-            optimize: false,
+            optimize: Optimize::Loops,
+        }
+    }
+}
+
+/// When to run Cranelift's optimizer (`opt_level=speed`).
+///
+/// Measured (docs/performance.md): on straight-line formulas the code
+/// generator's own hoisting leaves nothing to gain and optimizing costs about
+/// 30% more compile time; on reduction loops it makes scoring 13-40% faster
+/// for about 10% more compile time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Optimize {
+    /// Never optimize.
+    Never,
+    /// Optimize formulas with a `sum`, `mean`, `min` or `max` reduction.
+    Loops,
+    /// Always optimize.
+    Always,
+}
+
+impl Optimize {
+    fn applies_to(self, program: &Program) -> bool {
+        match self {
+            Optimize::Never => false,
+            Optimize::Loops => codegen::has_folds(program),
+            Optimize::Always => true,
         }
     }
 }
@@ -325,7 +348,7 @@ pub fn clif(program: &Program) -> Result<String, JitError> {
 
 /// The CLIF a program compiles to with `options`.
 pub fn clif_with(program: &Program, options: JitOptions) -> Result<String, JitError> {
-    let mut module = new_module(options.optimize)?;
+    let mut module = new_module(options.optimize.applies_to(program))?;
     let sig = codegen::signature(&module);
     let mut func = cranelift_codegen::ir::Function::with_name_signature(
         cranelift_codegen::ir::UserFuncName::testcase(ENTRY),
@@ -356,7 +379,7 @@ fn imported_names(program: &Program) -> Vec<&'static str> {
 fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitError> {
     let simd = options.simd;
     let cg = |e: cranelift_module::ModuleError| JitError::Codegen(e.to_string());
-    let mut module = new_module(options.optimize)?;
+    let mut module = new_module(options.optimize.applies_to(program))?;
     let sig = codegen::signature(&module);
     let id = module
         .declare_function(ENTRY, Linkage::Local, &sig)
