@@ -88,8 +88,8 @@ impl Default for JitOptions {
 ///
 /// Measured (docs/performance.md): on straight-line formulas the code
 /// generator's own hoisting leaves nothing to gain and optimizing costs about
-/// 30% more compile time; on reduction loops it makes scoring 13-40% faster
-/// for about 10% more compile time.
+/// 30% more compile time; on reduction loops it makes scoring 10-40% faster
+/// for 10-15% more compile time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Optimize {
     /// Never optimize.
