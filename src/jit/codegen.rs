@@ -759,14 +759,13 @@ impl Gen<'_, '_> {
                 .map(BlockArg::from)
                 .collect()
         };
-        let any = self.b.ins().icmp(IntCC::UnsignedLessThan, from, to);
-        self.b.ins().brif(
-            any,
-            body,
-            &args(Some(from), &accs),
-            done,
-            &args(None, &accs),
-        );
+        // `j < to`: an iteration from step `j`; else the loop is done.
+        let step_or_done = |g: &mut Self, j: Value, accs: &[Value]| {
+            let more = g.b.ins().icmp(IntCC::UnsignedLessThan, j, to);
+            g.b.ins()
+                .brif(more, body, &args(Some(j), accs), done, &args(None, accs));
+        };
+        step_or_done(self, from, &accs);
 
         self.b.switch_to_block(body);
         let params = self.b.block_params(body).to_vec();
@@ -785,14 +784,7 @@ impl Gen<'_, '_> {
             })
             .collect();
         let next = self.b.ins().iadd_imm_s(j, 1);
-        let more = self.b.ins().icmp(IntCC::UnsignedLessThan, next, to);
-        self.b.ins().brif(
-            more,
-            body,
-            &args(Some(next), &accs),
-            done,
-            &args(None, &accs),
-        );
+        step_or_done(self, next, &accs);
 
         self.b.switch_to_block(done);
         self.b.block_params(done).to_vec()
