@@ -718,24 +718,42 @@ impl Automaton {
     }
 
     fn grammar_mask(&self, s: &State, mask: &mut Mask) {
-        for c in &s.cfgs {
-            if c.cost == 0 {
-                mask.set(self.vocab.eos());
+        if s.cfgs.iter().any(|c| c.cost == 0) {
+            mask.set(self.vocab.eos());
+        }
+        self.for_each_shift(&s.buf, &s.cfgs, s.remaining, |_, _, _, sh| {
+            for (m, b) in mask
+                .words
+                .iter_mut()
+                .zip(self.role_bits(sh.role, s.last_number))
+            {
+                *m |= b;
             }
-            let mut rem = c.cost;
+        });
+    }
+
+    /// Calls `f(reading, depth, owed, shift)` for every shift a live reading
+    /// can take within `remaining` tokens: each reading's stack is walked from
+    /// the top through the frames that can end. The reading's frames below
+    /// `depth` stay, and `owed` is the fewest tokens they still need. `mask`
+    /// and `advance` both walk through here, so they cannot disagree on what
+    /// is reachable.
+    fn for_each_shift(
+        &self,
+        buf: &[NodeId],
+        cfgs: &[Cfg],
+        remaining: u32,
+        mut f: impl FnMut(&Cfg, u32, u32, &Shift),
+    ) {
+        for c in cfgs {
+            let mut owed = c.cost;
             for i in (0..c.len).rev() {
-                let node = s.buf[(c.start + i) as usize];
-                rem -= self.dist[node as usize];
+                let node = buf[(c.start + i) as usize];
+                owed -= self.dist[node as usize];
                 let cl = self.closures[node as usize];
                 for sh in &self.shifts[cl.start as usize..(cl.start + cl.len) as usize] {
-                    if 1 + rem + sh.cost <= s.remaining {
-                        for (m, b) in mask
-                            .words
-                            .iter_mut()
-                            .zip(self.role_bits(sh.role, s.last_number))
-                        {
-                            *m |= b;
-                        }
+                    if 1 + owed + sh.cost <= remaining {
+                        f(c, i, owed, sh);
                     }
                 }
                 if !cl.exit {
@@ -767,57 +785,42 @@ impl Automaton {
         s.next_buf.clear();
         s.next_cfgs.clear();
         let bit = |bits: &[u64]| bits[id as usize / 64] >> (id as usize % 64) & 1 == 1;
-        for c in &s.cfgs {
-            let mut rem = c.cost;
-            for i in (0..c.len).rev() {
-                let node = s.buf[(c.start + i) as usize];
-                rem -= self.dist[node as usize];
-                let cl = self.closures[node as usize];
-                for sh in &self.shifts[cl.start as usize..(cl.start + cl.len) as usize] {
-                    if sh.kind != kind
-                        || 1 + rem + sh.cost > s.remaining
-                        || !bit(self.role_bits(sh.role, s.last_number))
-                    {
-                        continue;
-                    }
-                    let start = s.next_buf.len() as u32;
-                    s.next_buf
-                        .extend_from_slice(&s.buf[c.start as usize..(c.start + i) as usize]);
-                    s.next_buf.extend_from_slice(
-                        &self.pushes
-                            [sh.push_start as usize..sh.push_start as usize + sh.push_len as usize],
-                    );
-                    s.next_buf.push(sh.to);
-                    // Frames that can only end are popped now, so equal
-                    // readings compare equal.
-                    while s.next_buf.len() as u32 > start + 1
-                        && self.exit_only[*s.next_buf.last().unwrap() as usize]
-                    {
-                        s.next_buf.pop();
-                    }
-                    let len = s.next_buf.len() as u32 - start;
-                    let new = Cfg {
-                        start,
-                        len,
-                        cost: rem + sh.cost,
-                    };
-                    let dup = s.next_cfgs.iter().any(|o| {
-                        o.len == len
-                            && o.cost == new.cost
-                            && s.next_buf[o.start as usize..(o.start + len) as usize]
-                                == s.next_buf[start as usize..(start + len) as usize]
-                    });
-                    if dup {
-                        s.next_buf.truncate(start as usize);
-                    } else {
-                        s.next_cfgs.push(new);
-                    }
-                }
-                if !cl.exit {
-                    break;
-                }
+        let (buf, next_buf, next_cfgs) = (&s.buf, &mut s.next_buf, &mut s.next_cfgs);
+        self.for_each_shift(buf, &s.cfgs, s.remaining, |c, i, owed, sh| {
+            if sh.kind != kind || !bit(self.role_bits(sh.role, s.last_number)) {
+                return;
             }
-        }
+            let start = next_buf.len() as u32;
+            next_buf.extend_from_slice(&buf[c.start as usize..(c.start + i) as usize]);
+            next_buf.extend_from_slice(
+                &self.pushes[sh.push_start as usize..sh.push_start as usize + sh.push_len as usize],
+            );
+            next_buf.push(sh.to);
+            // Frames that can only end are popped now, so equal readings
+            // compare equal.
+            while next_buf.len() as u32 > start + 1
+                && self.exit_only[*next_buf.last().unwrap() as usize]
+            {
+                next_buf.pop();
+            }
+            let len = next_buf.len() as u32 - start;
+            let new = Cfg {
+                start,
+                len,
+                cost: owed + sh.cost,
+            };
+            let dup = next_cfgs.iter().any(|o| {
+                o.len == len
+                    && o.cost == new.cost
+                    && next_buf[o.start as usize..(o.start + len) as usize]
+                        == next_buf[start as usize..(start + len) as usize]
+            });
+            if dup {
+                next_buf.truncate(start as usize);
+            } else {
+                next_cfgs.push(new);
+            }
+        });
         if s.next_cfgs.is_empty() {
             return Err(Rejected(id));
         }
