@@ -41,39 +41,19 @@ pub fn rollout(
         .map(|_| Trajectories::new(&household::PRIMITIVES, &household::SIGNALS))
         .collect();
     let f = features::FEATURES;
-    let mut actions = Vec::new();
-    let mut admissible: Vec<Vec<household::Action>> = vec![Vec::new(); episodes.len()];
-    let mut flat = Vec::new();
-    let mut counts = Vec::new();
-    let mut active = Vec::new();
-    loop {
-        active.clear();
-        flat.clear();
-        counts.clear();
-        for (i, ep) in episodes.iter().enumerate() {
-            if ep.done() {
-                continue;
-            }
-            ep.admissible(&mut actions);
-            features::encode(ep, &actions, &mut flat);
-            counts.push(actions.len() as u32);
-            admissible[i].clone_from(&actions);
-            active.push(i);
-        }
-        if active.is_empty() {
-            break;
-        }
-        let batch = Padded::new(&flat, &counts, f);
-        let (chosen, logp) = policy.act(&batch, sampling.temperature, sampling.greedy, rng)?;
+    let mut front = Frontier::new(episodes.len());
+    while front.gather(&episodes) {
+        let (chosen, logp) =
+            policy.act(&front.batch(), sampling.temperature, sampling.greedy, rng)?;
         let mut offset = 0;
-        for (k, &i) in active.iter().enumerate() {
-            let n = counts[k] as usize;
-            let a = admissible[i][chosen[k] as usize];
+        for (k, &i) in front.active.iter().enumerate() {
+            let n = front.counts[k] as usize;
+            let a = front.admissible[i][chosen[k] as usize];
             let s = episodes[i].step(a);
             per_ep[i].push_step(
                 &[s.subgoal, s.invalid, s.moved, s.explore],
-                &flat[offset * f..(offset + n) * f],
-                counts[k],
+                &front.flat[offset * f..(offset + n) * f],
+                front.counts[k],
                 chosen[k],
                 logp[k],
             );
@@ -165,30 +145,62 @@ fn play(
     sampling: Sampling,
     rng: &mut ChaCha8Rng,
 ) -> Result<()> {
-    let mut actions = Vec::new();
-    let mut admissible: Vec<Vec<household::Action>> = vec![Vec::new(); eps.len()];
-    let (mut flat, mut counts, mut active) = (Vec::new(), Vec::new(), Vec::new());
-    loop {
-        flat.clear();
-        counts.clear();
-        active.clear();
+    let mut front = Frontier::new(eps.len());
+    while front.gather(eps) {
+        let (chosen, _) = policy.act(&front.batch(), sampling.temperature, sampling.greedy, rng)?;
+        for (k, &i) in front.active.iter().enumerate() {
+            eps[i].step(front.admissible[i][chosen[k] as usize]);
+        }
+    }
+    Ok(())
+}
+
+/// The running episodes of a lockstep rollout at one time step: their
+/// indices, admissible actions and the actions' features, gathered into
+/// buffers that are reused from step to step.
+struct Frontier {
+    /// Indices of the episodes still running.
+    active: Vec<usize>,
+    /// Admissible actions per episode (current for the active ones).
+    admissible: Vec<Vec<household::Action>>,
+    /// Features of every active episode's actions, episode after episode.
+    flat: Vec<f32>,
+    /// Admissible actions per active episode.
+    counts: Vec<u32>,
+    actions: Vec<household::Action>,
+}
+
+impl Frontier {
+    fn new(episodes: usize) -> Frontier {
+        Frontier {
+            active: Vec::new(),
+            admissible: vec![Vec::new(); episodes],
+            flat: Vec::new(),
+            counts: Vec::new(),
+            actions: Vec::new(),
+        }
+    }
+
+    /// Gathers the episodes still running; false when none is.
+    fn gather(&mut self, eps: &[Episode]) -> bool {
+        self.active.clear();
+        self.flat.clear();
+        self.counts.clear();
         for (i, ep) in eps.iter().enumerate() {
-            if !ep.done() {
-                ep.admissible(&mut actions);
-                features::encode(ep, &actions, &mut flat);
-                counts.push(actions.len() as u32);
-                admissible[i].clone_from(&actions);
-                active.push(i);
+            if ep.done() {
+                continue;
             }
+            ep.admissible(&mut self.actions);
+            features::encode(ep, &self.actions, &mut self.flat);
+            self.counts.push(self.actions.len() as u32);
+            self.admissible[i].clone_from(&self.actions);
+            self.active.push(i);
         }
-        if active.is_empty() {
-            return Ok(());
-        }
-        let batch = Padded::new(&flat, &counts, features::FEATURES);
-        let (chosen, _) = policy.act(&batch, sampling.temperature, sampling.greedy, rng)?;
-        for (k, &i) in active.iter().enumerate() {
-            let a = admissible[i][chosen[k] as usize];
-            eps[i].step(a);
-        }
+        !self.active.is_empty()
+    }
+
+    /// The policy's input for the gathered episodes.
+    fn batch(&self) -> Padded {
+        Padded::new(&self.flat, &self.counts, features::FEATURES)
     }
 }
