@@ -253,6 +253,10 @@ pub fn train(
         temperature: 1.0,
         greedy: cfg.eval.greedy,
     };
+    // Every evaluation of this run: `n` tasks of `split`, same horizon and sampling.
+    let evaluate = |policy: &crate::policy::Policy, split: Split, n: usize| {
+        rollout::evaluate(policy, split, n, horizon, eval_sampling)
+    };
 
     let mut metrics_file = match &opts.out {
         Some(dir) => {
@@ -338,12 +342,10 @@ pub fn train(
         let validation_success =
             if cfg.eval.every > 0 && iteration % cfg.eval.every == 0 && iteration < g.max_steps {
                 let t3 = Instant::now();
-                let v = rollout::evaluate(
+                let v = evaluate(
                     &learner.policy,
                     Split::Validation,
                     cfg.eval.validation_tasks,
-                    horizon,
-                    eval_sampling,
                 )?;
                 timings.eval_s += t3.elapsed().as_secs_f64();
                 Some(v.success)
@@ -377,23 +379,15 @@ pub fn train(
 
     check_time(g.max_steps)?;
     let t3 = Instant::now();
-    let validation = rollout::evaluate(
+    let validation = evaluate(
         &learner.policy,
         Split::Validation,
         cfg.eval.validation_tasks,
-        horizon,
-        eval_sampling,
     )?;
     let mut tests = Vec::new();
     if opts.evaluate_tests {
         for split in Split::TESTS {
-            tests.push(rollout::evaluate(
-                &learner.policy,
-                split,
-                cfg.eval.test_tasks,
-                horizon,
-                eval_sampling,
-            )?);
+            tests.push(evaluate(&learner.policy, split, cfg.eval.test_tasks)?);
         }
     }
     timings.eval_s += t3.elapsed().as_secs_f64();
