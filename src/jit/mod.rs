@@ -124,8 +124,10 @@ pub struct Scorer {
 struct Inner {
     func: ScoreFn,
     program: Program,
+    /// What it was compiled with.
+    options: JitOptions,
+    /// Whether it runs the `f64x2` loop (`options.simd` and vectorizable).
     simd: bool,
-    fuse: bool,
     code_size: usize,
     /// Owns the code `func` points into. A `Mutex` only so that `Inner` is
     /// `Sync` (`JITModule` is `Send` but not `Sync`); it is touched only in
@@ -329,15 +331,7 @@ impl Scorer {
     /// The CLIF of this scorer's function, before Cranelift's optimizations:
     /// what `derlc compile --emit clif` prints.
     pub fn clif(&self) -> String {
-        clif_with(
-            &self.inner.program,
-            JitOptions {
-                simd: self.inner.simd,
-                fuse: self.inner.fuse,
-                ..JitOptions::default()
-            },
-        )
-        .unwrap_or_else(|e| format!("; {e}\n"))
+        clif_with(&self.inner.program, self.inner.options).unwrap_or_else(|e| format!("; {e}\n"))
     }
 }
 
@@ -412,8 +406,8 @@ fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitEr
         inner: Arc::new(Inner {
             func,
             program: program.clone(),
+            options,
             simd: simd && codegen::vectorizable(program),
-            fuse: options.fuse,
             code_size,
             module: Mutex::new(Some(module)),
         }),
