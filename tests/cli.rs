@@ -319,3 +319,22 @@ fn works_from_any_directory() {
         .unwrap();
     assert_eq!(out.status.code(), Some(0));
 }
+
+#[test]
+fn bench_refuses_empty_and_oversized_batches() {
+    let f = temp(
+        "bench.drl",
+        "use household;\nreward 0.5 * success + 0.5 * mean(subgoal, all);\n",
+    );
+    let out = derlc(&["bench", s(&f), "--batch", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--batch must be at least 1"));
+    // Refused up front, with a size that would fit: nothing is allocated.
+    let out = derlc(&["bench", s(&f), "--batch", "100000000000"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the limit is 4 GiB (try --batch "), "{err}");
+    let out = derlc(&["bench", s(&f), "--batch", "64", "--format", "json"]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("\"jit_ns_per_traj\""));
+}

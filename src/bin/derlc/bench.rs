@@ -68,8 +68,39 @@ fn median_time(budget: Duration, mut f: impl FnMut()) -> Duration {
     times[times.len() / 2]
 }
 
+/// Generated trajectories may take at most this much memory.
+const MAX_BATCH_BYTES: u64 = 4 << 30;
+
+/// Refuses a batch that is empty or too large to generate in memory, before
+/// anything is allocated. (Under the cap, 512 Mi values, the total step count
+/// always fits the `u32` step offsets.)
+fn check_batch_size(args: &Args, program: &derl::Program) -> Result<(), String> {
+    if args.batch == 0 {
+        return Err("--batch must be at least 1".into());
+    }
+    let (n, steps) = (args.batch as u64, args.steps as u64);
+    let signals = program.signals().len() as u64;
+    let steps = if signals == 0 { 0 } else { steps };
+    // Primitives, offsets and both engines' outputs per trajectory, plus
+    // every signal at every step; f64 or smaller each.
+    let per_traj = program.primitives().len() as u64 + 3 + steps * signals;
+    let bytes = n.saturating_mul(per_traj).saturating_mul(8);
+    if bytes > MAX_BATCH_BYTES {
+        let fits = (MAX_BATCH_BYTES / (8 * per_traj)).max(1);
+        return Err(format!(
+            "--batch {} with up to {} steps needs about {:.1} GiB for the generated \
+             trajectories; the limit is {} GiB (try --batch {fits})",
+            args.batch,
+            args.steps,
+            bytes as f64 / f64::from(1u32 << 30),
+            MAX_BATCH_BYTES >> 30
+        ));
+    }
+    Ok(())
+}
+
 /// Runs the benchmark; 0 on success, 1 on formula errors or an engine
-/// mismatch, 2 on I/O errors.
+/// mismatch, 2 on I/O errors or a batch size it refuses.
 pub fn run(args: &Args) -> i32 {
     let src = match read_source(&args.file) {
         Ok(s) => s,
@@ -88,6 +119,10 @@ pub fn run(args: &Args) -> i32 {
         eprintln!("error: {} has no `reward` to bench", args.file.display());
         return 1;
     };
+    if let Err(e) = check_batch_size(args, &program) {
+        eprintln!("error: {e}");
+        return 2;
+    }
     let scorer = match Scorer::compile(&program) {
         Ok(s) => s,
         Err(e) => {
