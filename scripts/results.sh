@@ -7,7 +7,7 @@
 #   scripts/results.sh
 #
 # Environment (all optional):
-#   DOMAIN=household       the example directory, examples/<domain>/ (household, lab)
+#   DOMAIN=household       the example directory, examples/<domain>/ (household, lab, arith)
 #   SEEDS="0 1 2 3 4"      outer seeds
 #   CONFIGS="derl derl-pop" run configs under examples/<domain>/
 #   OUT=runs/results       run directories, OUT/<config>-s<seed>/ (runs/results-<domain>
