@@ -686,3 +686,28 @@ fn lab_examples_lint_and_sample() {
         "household names in lab samples: {stdout}"
     );
 }
+
+/// A domain file has declarations but no `reward`: the subcommands that need
+/// one refuse it with exit code 1 and say what was missing; a missing file
+/// is an I/O error (2) for each of them.
+#[test]
+fn a_file_without_a_reward_is_refused_where_one_is_needed() {
+    let domain = concat!(env!("CARGO_MANIFEST_DIR"), "/stdlib/household.drl");
+    let data = temp("one.jsonl", "{\"primitives\": {}, \"signals\": {}}\n");
+    for (args, verb) in [
+        (vec!["eval", "--input", s(&data), domain], "to evaluate"),
+        (vec!["score", "--input", s(&data), domain], "to score"),
+        (vec!["compile", domain], "to compile"),
+    ] {
+        let out = derlc(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("household.drl") && err.contains(&format!("no `reward` {verb}")),
+            "{args:?}: {err}"
+        );
+        let mut missing = args.clone();
+        *missing.last_mut().unwrap() = "/nonexistent/r.drl";
+        assert_eq!(derlc(&missing).status.code(), Some(2), "{missing:?}");
+    }
+}

@@ -4,7 +4,7 @@
 use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 
-use derl::{Compiled, LintLevels, Options, SourceFile};
+use derl::{Compiled, LintLevels, Options, Program, SourceFile};
 
 /// Output formats of the reporting subcommands (`check`, `bench`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -41,6 +41,26 @@ impl CompileFlags {
             eprintln!("error: {e}");
             2
         })
+    }
+
+    /// Compiles the file at `path` under these flags and prints its
+    /// diagnostics; the exit code on failure: 2 on a usage or I/O error, 1
+    /// when the file has errors.
+    pub fn compile(&self, path: &Path) -> Result<Compiled, i32> {
+        compile_path(path, &self.options()?)
+    }
+
+    /// [`CompileFlags::compile`], then the file's reward: a file without one
+    /// (a domain file) is an error (exit code 1) saying it has no `reward` to
+    /// `verb` (what the subcommand does with it).
+    pub fn reward(&self, path: &Path, verb: &str) -> Result<Program, i32> {
+        match self.compile(path)?.program {
+            Some(program) => Ok(program),
+            None => {
+                eprintln!("error: {} has no `reward` to {verb}", path.display());
+                Err(1)
+            }
+        }
     }
 
     fn try_options(&self) -> Result<Options, String> {
@@ -160,7 +180,7 @@ pub fn print_diagnostics(c: &Compiled) {
 
 /// Compiles a file from disk and prints its diagnostics; `Err(2)` on I/O
 /// problems, `Err(1)` when the file has errors.
-pub fn compile_path(path: &Path, options: &Options) -> Result<Compiled, i32> {
+fn compile_path(path: &Path, options: &Options) -> Result<Compiled, i32> {
     let src = read_source(path).map_err(|e| {
         eprintln!("error: {e}");
         2

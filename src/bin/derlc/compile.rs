@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::common::{CompileFlags, compile_path};
+use crate::common::CompileFlags;
 
 /// What to print.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -36,10 +36,7 @@ pub struct Args {
 
 /// Runs the subcommand; 0 on success, 1 when the file has errors, 2 on I/O errors.
 pub fn run(args: &Args) -> i32 {
-    let Ok(options) = args.flags.options() else {
-        return 2;
-    };
-    let compiled = match compile_path(&args.file, &options) {
+    let compiled = match args.flags.compile(&args.file) {
         Ok(c) => c,
         Err(code) => return code,
     };

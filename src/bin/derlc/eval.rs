@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use derl::{BatchBuf, Program};
 use serde_json::{Map, Value};
 
-use crate::common::{CompileFlags, compile_path};
+use crate::common::CompileFlags;
 
 /// Which engine scores.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -39,19 +39,9 @@ pub struct Args {
 
 /// Evaluates; 1 on formula errors or bad data, 2 on I/O errors.
 pub fn run(args: &Args) -> i32 {
-    let Ok(options) = args.flags.options() else {
-        return 2;
-    };
-    let compiled = match compile_path(&args.file, &options) {
-        Ok(c) => c,
+    let program = match args.flags.reward(&args.file, "evaluate") {
+        Ok(p) => p,
         Err(code) => return code,
-    };
-    let Some(program) = compiled.program else {
-        eprintln!(
-            "error: {} declares a domain but has no `reward` to evaluate",
-            args.file.display()
-        );
-        return 1;
     };
     let text = match std::fs::read_to_string(&args.input) {
         // A UTF-8 byte-order mark at the start is not part of line 1.

@@ -15,7 +15,7 @@ use derl::jit::Scorer;
 use derl::{BatchView, Program};
 use serde_json::{Map, Value};
 
-use crate::common::{CompileFlags, compile_path};
+use crate::common::CompileFlags;
 
 /// Arguments of `derlc score`.
 #[derive(Debug, clap::Args)]
@@ -32,19 +32,9 @@ pub struct Args {
 
 /// Scores every line; 1 on formula errors or any bad line, 2 on I/O errors.
 pub fn run(args: &Args) -> i32 {
-    let Ok(options) = args.flags.options() else {
-        return 2;
-    };
-    let compiled = match compile_path(&args.file, &options) {
-        Ok(c) => c,
+    let program = match args.flags.reward(&args.file, "score") {
+        Ok(p) => p,
         Err(code) => return code,
-    };
-    let Some(program) = compiled.program else {
-        eprintln!(
-            "error: {} declares a domain but has no `reward` to score",
-            args.file.display()
-        );
-        return 1;
     };
     let scorer = match Scorer::compile(&program) {
         Ok(s) => s,
