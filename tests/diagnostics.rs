@@ -3,19 +3,25 @@
 
 use derl::{Options, SourceFile, compile};
 
-fn render(path: &std::path::Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap();
-    let name = format!("errors/{}", path.file_name().unwrap().to_string_lossy());
+/// The options a corpus file asks for on its first line (`// domain: NAME`,
+/// or `none`).
+fn options_of(text: &str) -> Options {
     let domain = text
         .lines()
         .next()
         .and_then(|l| l.strip_prefix("// domain: "))
         .filter(|d| *d != "none")
         .map(str::to_string);
-    let options = Options {
+    Options {
         domain,
         ..Default::default()
-    };
+    }
+}
+
+fn render(path: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let name = format!("errors/{}", path.file_name().unwrap().to_string_lossy());
+    let options = options_of(&text);
     let c = compile(&SourceFile::new(name.clone(), text), &options);
     assert!(!c.diagnostics.is_empty(), "{name} should have diagnostics");
     let mut out = String::new();
@@ -74,16 +80,7 @@ fn every_broken_file_is_rejected_with_a_stable_code() {
 /// user's editor may produce, each with the options its first line asks for.
 fn variants(path: &std::path::Path) -> Vec<(String, String, Options)> {
     let text = std::fs::read_to_string(path).unwrap();
-    let domain = text
-        .lines()
-        .next()
-        .and_then(|l| l.strip_prefix("// domain: "))
-        .filter(|d| *d != "none")
-        .map(str::to_string);
-    let options = Options {
-        domain,
-        ..Default::default()
-    };
+    let options = options_of(&text);
     let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
     let trimmed = text.trim_end();
     [
