@@ -433,7 +433,9 @@ pub fn markdown(e: &Evidence, target: &str, boot: &Bootstrap) -> String {
     let _ = writeln!(
         md,
         "Success in % on each split, mean ± std over outer seeds × final seeds \
-         (outer seeds {}; n = cells, one final-protocol run each; a failed run counts 0).\n",
+         (outer seeds {}; n = cells, one final-protocol run each; a failed run counts 0). \
+         A baseline whose runs are the same in every outer seed (its formula and the final \
+         seeds do not depend on the outer seed) counts each of them once.\n",
         seeds_list(&outer)
     );
     let _ = writeln!(
@@ -443,7 +445,7 @@ pub fn markdown(e: &Evidence, target: &str, boot: &Bootstrap) -> String {
         "---|".repeat(e.splits.len())
     );
     for name in &names {
-        let cells = &e.rows[*name];
+        let cells = distinct_cells(e, name);
         let _ = write!(md, "| {name} |");
         for i in 0..e.splits.len() {
             let v: Vec<f64> = cells.iter().map(|c| c.success[i]).collect();
@@ -498,6 +500,31 @@ pub fn markdown(e: &Evidence, target: &str, boot: &Bootstrap) -> String {
     md.push_str(&search_markdown(e));
     md.push_str(&runs_markdown(e));
     md
+}
+
+/// The cells a row's mean ± std is taken over: all of them, except for a row
+/// that no run searched (a baseline) whose cells of each final seed are the
+/// same in every outer seed — one run per final seed, repeated, which counts
+/// once. A searched row keeps every cell: two outer seeds choosing the same
+/// formula are two draws of the search.
+fn distinct_cells<'a>(e: &'a Evidence, name: &str) -> Vec<&'a Cell> {
+    let cells = &e.rows[name];
+    let all = || cells.iter().collect();
+    if e.runs.iter().any(|r| r.search == name) {
+        return all();
+    }
+    let mut once: BTreeMap<u64, &Cell> = BTreeMap::new();
+    for c in cells {
+        match once.get(&c.final_seed) {
+            None => {
+                once.insert(c.final_seed, c);
+            }
+            Some(seen)
+                if seen.success == c.success && seen.formula == c.formula && seen.ok == c.ok => {}
+            Some(_) => return all(),
+        }
+    }
+    once.into_values().collect()
 }
 
 /// The target of the evidence issue, checked on the computed differences.
@@ -899,6 +926,50 @@ mod tests {
             "{md}"
         );
         std::fs::remove_dir_all(root).unwrap();
+    }
+
+    /// Baselines that are the same runs in every outer seed count once in the
+    /// table; a searched row that chose the same formula twice counts twice.
+    #[test]
+    fn repeated_baseline_runs_count_once_and_searched_rows_every_time() {
+        let avg: (&str, &str, &[f64]) = ("avg", "avg", &[0.8, 0.4]);
+        let derl: (&str, &str, &[f64]) = ("DERL", "f", &[0.9, 0.5]);
+        let (root, dirs) = write_runs(&[
+            ("d0", run_json(0, "DERL", 1000, &[avg, derl])),
+            ("d1", run_json(1, "DERL", 1000, &[avg, derl])),
+            ("d2", run_json(2, "DERL", 1000, &[avg, derl])),
+        ]);
+        let e = Evidence::load(&dirs).unwrap();
+        assert_eq!(e.rows["avg"].len(), 6);
+        let md = markdown(&e, "L2", &Bootstrap::default());
+        // avg: 0.8, 0.4 once each (sample std 28.3), not six cells (std 21.9).
+        assert!(
+            md.contains("| avg | 50.0 ± 0.0 | 50.0 ± 0.0 | 50.0 ± 0.0 | 60.0 ± 28.3 | 2 | 0 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| DERL | 50.0 ± 0.0 | 50.0 ± 0.0 | 50.0 ± 0.0 | 70.0 ± 21.9 | 6 | 0 |"),
+            "{md}"
+        );
+        // Pairs stay one per (outer seed, final seed).
+        let diff = difference(&e, "DERL", "avg", "L2", &Bootstrap::default()).unwrap();
+        assert_eq!((diff.pairs, diff.outer_seeds), (6, 3));
+        // A baseline whose runs differ between outer seeds keeps every cell.
+        let (root2, dirs2) = write_runs(&[
+            ("d0", run_json(0, "DERL", 1000, &[avg, derl])),
+            (
+                "d1",
+                run_json(1, "DERL", 1000, &[("avg", "avg", &[0.8, 0.5]), derl]),
+            ),
+        ]);
+        let md = markdown(
+            &Evidence::load(&dirs2).unwrap(),
+            "L2",
+            &Bootstrap::default(),
+        );
+        assert!(md.contains("| 4 | 0 |\n| DERL"), "{md}");
+        std::fs::remove_dir_all(root).unwrap();
+        std::fs::remove_dir_all(root2).unwrap();
     }
 
     #[test]
