@@ -254,10 +254,13 @@ pub fn train(
 /// Builds into `cache` what the policy of `cfg`'s environment needs before it
 /// can start (see [`Policy::prepare`]); the bi-level loop calls it once, so
 /// that no capped inner run pays for it.
-pub fn prepare(cfg: &TrainConfig, cache: &std::path::Path) -> anyhow::Result<()> {
+pub fn prepare(
+    cfg: &TrainConfig,
+    cache: &std::path::Path,
+) -> anyhow::Result<Option<std::path::PathBuf>> {
     struct Prepare<'a>(&'a TrainConfig, &'a std::path::Path);
     impl env::Visit for Prepare<'_> {
-        type Output = anyhow::Result<()>;
+        type Output = anyhow::Result<Option<std::path::PathBuf>>;
         fn visit<E: Environment, P: Policy<E>>(self, env: &E) -> Self::Output {
             let mut cfg = self.0.clone();
             cfg.env.name = env.name().to_string();

@@ -48,7 +48,7 @@ fn base_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         tch::set_num_threads(1);
-        base::ensure(&cache(), &model(), &pretrain()).unwrap().0
+        base::ensure(&cache(), &model(), &pretrain()).unwrap().dir
     })
 }
 

@@ -211,14 +211,21 @@ pub fn cache_dir(cache: &Path, model: &ModelConfig, cfg: &PretrainConfig) -> Pat
     cache.join(format!("base-{h:016x}"))
 }
 
+/// A cached base model, as [`ensure`] found or built it.
+#[derive(Debug, Clone)]
+pub struct Cached {
+    /// Its directory (`cache/base-<hash>`).
+    pub dir: PathBuf,
+    /// Its pre-training report.
+    pub report: PretrainReport,
+    /// Whether this call pre-trained it (the cache did not hold it).
+    pub built: bool,
+}
+
 /// The cached base model's directory, pre-training it first when missing.
 /// Inner runs of one process that ask at once train it once (the others wait);
 /// the directory appears complete or not at all (renamed into place).
-pub fn ensure(
-    cache: &Path,
-    model: &ModelConfig,
-    cfg: &PretrainConfig,
-) -> Result<(PathBuf, PretrainReport)> {
+pub fn ensure(cache: &Path, model: &ModelConfig, cfg: &PretrainConfig) -> Result<Cached> {
     static LOCKS: OnceLock<Mutex<HashMap<PathBuf, Arc<Mutex<()>>>>> = OnceLock::new();
     let dir = cache_dir(cache, model, cfg);
     let lock = {
@@ -231,9 +238,13 @@ pub fn ensure(
     let _guard = lock.lock().unwrap_or_else(|e| e.into_inner());
     let report_path = dir.join(REPORT_FILE);
     if let Ok(text) = std::fs::read_to_string(&report_path)
-        && let Ok(r) = serde_json::from_str::<PretrainReport>(&text)
+        && let Ok(report) = serde_json::from_str::<PretrainReport>(&text)
     {
-        return Ok((dir, r));
+        return Ok(Cached {
+            dir,
+            report,
+            built: false,
+        });
     }
     let (lm, report) = pretrain(model, cfg, |_, _| {})?;
     let tmp = dir.with_extension(format!("tmp-{}", std::process::id()));
@@ -247,5 +258,9 @@ pub fn ensure(
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::rename(&tmp, &dir)
         .with_context(|| format!("moving the base model into {}", dir.display()))?;
-    Ok((dir, report))
+    Ok(Cached {
+        dir,
+        report,
+        built: true,
+    })
 }

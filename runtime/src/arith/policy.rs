@@ -131,15 +131,20 @@ impl Trainable for LmPolicy {
 impl LmPolicy {
     /// The cached base model of `cfg` (pre-trained first when missing).
     pub fn base(cfg: &LmConfig, cache: &Path) -> Result<LmPolicy> {
+        let base = Self::cached_base(cfg, cache)?;
+        Ok(LmPolicy {
+            lm: Lm::load(&base.dir)?,
+        })
+    }
+
+    /// [`base::ensure`] in the cache `cfg.cache` names, else in `cache`.
+    fn cached_base(cfg: &LmConfig, cache: &Path) -> Result<base::Cached> {
         let cache = if cfg.cache.as_os_str().is_empty() {
             cache
         } else {
             &cfg.cache
         };
-        let (dir, _) = base::ensure(cache, &cfg.model, &cfg.pretrain)?;
-        Ok(LmPolicy {
-            lm: Lm::load(&dir)?,
-        })
+        base::ensure(cache, &cfg.model, &cfg.pretrain)
     }
 }
 
@@ -153,9 +158,10 @@ impl Policy<Arith> for LmPolicy {
         LmPolicy::base(cfg, cache)
     }
 
-    fn prepare(_env: &Arith, cfg: &LmConfig, cache: &Path) -> Result<()> {
+    fn prepare(_env: &Arith, cfg: &LmConfig, cache: &Path) -> Result<Option<PathBuf>> {
         <LmPolicy as Trainable>::check_config(cfg).map_err(anyhow::Error::msg)?;
-        LmPolicy::base(cfg, cache).map(|_| ())
+        let base = LmPolicy::cached_base(cfg, cache)?;
+        Ok(base.built.then_some(base.dir))
     }
 
     /// A one-layer model of width 16, pre-trained for 20 steps.

@@ -349,19 +349,15 @@ pub fn main(args: RunArgs) -> Result<()> {
     let base_elapsed = state.elapsed_s;
     // What the inner runs' policy builds once (a base model), before any
     // capped inner run starts; cached, so a resumed run finds it.
-    // Logged when it built something (the cache gained an entry), however
-    // fast: a tiny base model is ready in under a second on an idle machine.
-    let cache_entries = |p: &Path| std::fs::read_dir(p).map_or(0, |d| d.count());
-    let cache = dir.join(files::CACHE);
-    let before = cache_entries(&cache);
+    // Logged when it built something, however fast: a tiny base model is
+    // ready in under a second on an idle machine.
     let t = Instant::now();
-    crate::train::prepare(&cfg.inner, &cache)?;
-    if cache_entries(&cache) > before {
+    if let Some(built) = crate::train::prepare(&cfg.inner, &dir.join(files::CACHE))? {
         log.event(
             json!({"event": "prepare", "seconds": t.elapsed().as_secs_f64()}),
             format!(
                 "prepared the inner policy (cached in {}) [{:.1} s]",
-                dir.join(files::CACHE).display(),
+                built.display(),
                 t.elapsed().as_secs_f64()
             ),
         );

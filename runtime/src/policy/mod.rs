@@ -20,7 +20,7 @@
 
 pub mod mlp;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use rand::Rng;
@@ -119,10 +119,11 @@ pub trait Policy<E: Environment>: Trainable {
 
     /// Builds into `cache` what [`Policy::init`] will need, ahead of time (the
     /// bi-level loop calls it once before any inner run, so no capped inner
-    /// run pays for it). Nothing by default.
-    fn prepare(env: &E, cfg: &Self::Config, cache: &Path) -> Result<()> {
+    /// run pays for it); the directory it built, if it built anything (a
+    /// cache that already held it builds nothing). Nothing by default.
+    fn prepare(env: &E, cfg: &Self::Config, cache: &Path) -> Result<Option<PathBuf>> {
         let _ = (env, cfg, cache);
-        Ok(())
+        Ok(None)
     }
 
     /// A config that builds in seconds, for tests that only need a policy
