@@ -12,19 +12,21 @@ arrays with the same Cranelift JIT that ``derlc eval`` and ``derl run`` use::
     reward.score({"g1": g, "g2": g})  # numpy float64 array, one reward per row
 
 Adapters for RL trainers: :mod:`derl.trl` (TRL's ``GRPOTrainer``) and
-:mod:`derl.verl` (verl's ``custom_reward_function``). See ``docs/python.md``.
+:mod:`derl.verl` (verl's ``reward.custom_reward_function``). See ``docs/python.md``.
 """
 
 from derl._derl import Diagnostic, Report, Reward, __version__, check, compile
-from derl.errors import CompileError, DerlError, InputError
+from derl.errors import CompileError, DerlError, FileError, InputError, UsageError
 
 __all__ = [
     "CompileError",
     "DerlError",
     "Diagnostic",
+    "FileError",
     "InputError",
     "Report",
     "Reward",
+    "UsageError",
     "__version__",
     "check",
     "compile",

@@ -55,7 +55,9 @@ class Diagnostic:
 class Reward:
     """A compiled, checked reward formula and its native scorer.
 
-    Picklable: it is rebuilt by compiling the source again."""
+    Picklable: the pickle holds the source, the options and the text of every
+    domain the formula used (not a ``stdlib`` path), and is rebuilt by
+    compiling them again, to the same bounds, in any process."""
 
     def score(
         self,
@@ -155,7 +157,8 @@ def compile(
     standard library; ``deny``/``allow``: lint codes made errors or silenced
     (``"warnings"`` denies every lint); ``name``: how diagnostics name the
     source. Raises :class:`derl.CompileError` with the rendered diagnostics
-    when the formula has errors.
+    when the formula has errors, and :class:`derl.UsageError` where ``derlc``
+    exits 2: an unknown lint code, a ``stdlib`` entry that is not a directory.
     """
 
 def check(
@@ -167,4 +170,21 @@ def check(
     allow: Sequence[str] | None = None,
 ) -> Report:
     """Checks a reward or domain file as ``derlc check`` does. Errors in the
-    file are in the report; only an unreadable file raises (OSError)."""
+    file are in the report; a file that is missing, unreadable or not UTF-8
+    raises :class:`derl.FileError` (an ``OSError``; for a file that is not
+    UTF-8 with the line and column of the first bad byte), and options
+    ``derlc`` refuses raise :class:`derl.UsageError`."""
+
+def _rebuild(
+    source: str,
+    name: str,
+    domain: str | None,
+    deny: list[str],
+    allow: list[str],
+    domains: list[tuple[str, str, str]],
+) -> Reward:
+    """Unpickles a :class:`Reward` (its ``__reduce__``)."""
+
+def _read_source(path: _Path) -> str:
+    """A formula file's text, read as ``derlc`` reads it; raises
+    :class:`derl.FileError`."""

@@ -254,7 +254,9 @@ impl<'py> Group<'_, '_, 'py> {
         };
         match obj {
             None => {}
-            Some(o) if o.is_instance_of::<PyDict>() => self.read_dict(o.cast()?, &mut read)?,
+            Some(o) if o.is_instance_of::<PyDict>() => {
+                self.read_dict(o.cast()?, &mut read, want)?
+            }
             Some(o) if o.cast::<PyUntypedArray>().is_ok_and(|a| a.ndim() == 2) => {
                 self.read_matrix(o, &mut read)?
             }
@@ -269,16 +271,17 @@ impl<'py> Group<'_, '_, 'py> {
                 )));
             }
         }
+        // A dict's columns were each compared with `want` as they were read,
+        // so a mismatch left here is a 2-D array's: all its columns at once.
         if let (Some(n), Some(w)) = (read.len, want)
             && n != w
         {
-            let first = read.columns.iter().position(Option::is_some).unwrap_or(0);
             return Err(InputError::column(
-                self.decls[first].name,
+                self.kind.argument(),
                 format!(
-                    "signal `{}` has {n} steps; lengths add up to {w} (each signal holds every \
-                     row's steps one after the other)",
-                    self.decls[first].name
+                    "{}: the 2-D array has {n} rows (steps); lengths add up to {w} (each \
+                     column holds every row's steps one after the other)",
+                    self.kind.argument()
                 ),
             ));
         }
@@ -310,6 +313,7 @@ impl<'py> Group<'_, '_, 'py> {
         &mut self,
         dict: &Bound<'py, PyDict>,
         read: &mut Read<'py>,
+        want: Option<usize>,
     ) -> Result<(), InputError> {
         for (key, value) in dict.iter() {
             let Ok(key) = key.cast::<PyString>() else {
@@ -324,14 +328,35 @@ impl<'py> Group<'_, '_, 'py> {
                 return Err(self.unknown(&name));
             };
             let column = self.column(&name, &value)?;
-            self.agree(&name, column.1, read)?;
+            self.agree(&name, column.1, read, want)?;
             read.columns[i] = Some(column.0);
         }
         Ok(())
     }
 
-    /// Every column must have as many values as the first one given.
-    fn agree(&self, name: &str, n: usize, read: &mut Read<'py>) -> Result<(), InputError> {
+    /// Every column must have as many values as `want` (the steps `lengths`
+    /// adds up to, known for signals), so that the column at fault is the one
+    /// named; without `want`, as many as the first one given.
+    fn agree(
+        &self,
+        name: &str,
+        n: usize,
+        read: &mut Read<'py>,
+        want: Option<usize>,
+    ) -> Result<(), InputError> {
+        if let Some(w) = want
+            && n != w
+        {
+            return Err(InputError::column(
+                name,
+                format!(
+                    "{} `{name}` has {n} {}; lengths add up to {w} (each signal holds every \
+                     row's steps one after the other)",
+                    self.kind.noun(),
+                    self.kind.unit()
+                ),
+            ));
+        }
         match read.len {
             Some(m) if m != n => Err(InputError::column(
                 name,
@@ -518,10 +543,30 @@ fn read_lengths(obj: &Bound<'_, PyAny>) -> Result<Vec<i64>, InputError> {
     }
     obj.extract::<Vec<i64>>().map_err(|_| {
         bad(format!(
-            "expected a 1-D integer numpy array (one length per row), found {}",
-            type_name(obj)
+            "expected a 1-D integer numpy array or a list of ints (one length per row), \
+             found {}",
+            first_non_int(obj)
         ))
     })
+}
+
+/// What is not an integer in a `lengths` that is not an array: the first
+/// entry that is not, or the whole object when it is not a sequence.
+fn first_non_int(obj: &Bound<'_, PyAny>) -> String {
+    if !obj.is_instance_of::<PyString>()
+        && let Ok(items) = obj.try_iter()
+    {
+        for (i, item) in items.flatten().enumerate() {
+            if item.extract::<i64>().is_err() {
+                return format!(
+                    "{} with {} at index {i}",
+                    type_name(obj),
+                    crate::compile::short_repr(&item)
+                );
+            }
+        }
+    }
+    crate::compile::short_repr(obj)
 }
 
 /// `len + 1` step offsets from per-row lengths (all 0 without `lengths`).
@@ -562,6 +607,7 @@ impl InputError {
 }
 
 /// `out=` of `Reward.score`: a writable, contiguous float64 array of `len`.
+/// Each refusal says what was passed: its type, shape, dtype or strides.
 pub fn output<'py>(
     out: &Bound<'py, PyAny>,
     len: usize,
@@ -569,18 +615,35 @@ pub fn output<'py>(
     let bad = |why: String| InputError::column("out", format!("out: {why}"));
     let untyped = out.cast::<PyUntypedArray>().map_err(|_| {
         bad(format!(
-            "expected a float64 numpy array, found {}",
-            type_name(out)
+            "expected a float64 numpy array of {len} values (one per row), found {}",
+            crate::compile::short_repr(out)
         ))
     })?;
+    if untyped.ndim() != 1 || untyped.shape()[0] != len {
+        return Err(bad(format!(
+            "expected a 1-D array of {len} values (one per row), found shape {:?}",
+            untyped.shape()
+        )));
+    }
     let array = out
         .cast::<PyArray1<f64>>()
         .map_err(|_| wrong_dtype("out", "out", untyped))?;
-    if array.len() != len || !array.is_contiguous() {
+    if !array.is_contiguous() {
         return Err(bad(format!(
-            "expected a contiguous 1-D array of {len} values (one per row), found shape {:?}",
-            untyped.shape()
+            "expected a contiguous array, found strides {:?} (a view with a step); pass \
+             numpy.empty({len}) or a contiguous slice",
+            untyped.strides()
         )));
+    }
+    let writeable = out
+        .getattr("flags")
+        .and_then(|f| f.getattr("writeable"))
+        .and_then(|w| w.extract::<bool>())
+        .unwrap_or(true);
+    if !writeable {
+        return Err(bad(
+            "the array is read-only (flags.writeable is False); pass a writable array".into(),
+        ));
     }
     Ok(array.clone())
 }

@@ -2,19 +2,20 @@
 //! compiled, checked formula with its native scorer), [`Diagnostic`] and
 //! [`Report`].
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use derl::diag::JsonDiagnostic;
 use derl::jit::{Cache, Scorer};
 use derl::{Compiled, Compiler, LintLevels, Options, Severity, SourceFile};
 use numpy::{PyArray1, PyArrayMethods};
-use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyOSError, PyRuntimeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
 use crate::columns::Inputs;
-use crate::errors::{InputError, compile_error};
+use crate::errors::{InputError, compile_error, file_error, usage_error};
+use crate::options;
 
 /// One process-wide JIT cache: the same formula compiled twice shares its code.
 fn jit_cache() -> &'static Cache {
@@ -22,12 +23,14 @@ fn jit_cache() -> &'static Cache {
     CACHE.get_or_init(Cache::new)
 }
 
-/// What a compile was asked for, kept so that a [`Reward`] can be pickled
-/// (sent to a Ray worker, a multiprocessing pool) and rebuilt there.
+/// What a compile was asked for: the options of `derlc`, checked as it
+/// checks its flags.
 #[derive(Debug, Clone)]
 struct Settings {
     domain: Option<String>,
     stdlib: Vec<PathBuf>,
+    /// Lint codes, normalised (`allow=["warnings"]` spelled out), so that a
+    /// pickled `Reward` is rebuilt with exactly these levels.
     deny: Vec<String>,
     allow: Vec<String>,
 }
@@ -42,8 +45,11 @@ impl Settings {
         }
     }
 
-    /// `stdlib` as users pass it: one path or a sequence of paths.
+    /// The settings users pass (`stdlib` one path or a sequence of paths);
+    /// raises `derl.UsageError` where `derlc` exits 2: an unknown lint code,
+    /// a `stdlib` entry that is not a directory.
     fn new(
+        py: Python<'_>,
         domain: Option<String>,
         stdlib: Option<&Bound<'_, PyAny>>,
         deny: Option<Vec<String>>,
@@ -54,18 +60,73 @@ impl Settings {
             Some(s) => match s.extract::<PathBuf>() {
                 Ok(one) => vec![one],
                 Err(_) => s.extract::<Vec<PathBuf>>().map_err(|_| {
-                    PyValueError::new_err(
-                        "stdlib: expected a directory path or a sequence of directory paths",
+                    usage_error(
+                        py,
+                        format!(
+                            "stdlib: expected a directory path or a sequence of directory \
+                             paths, found {}",
+                            short_repr(s)
+                        ),
                     )
                 })?,
             },
         };
+        options::check_stdlib_dirs(&stdlib).map_err(|e| usage_error(py, e))?;
+        let (deny, allow) =
+            options::lint_levels(&deny.unwrap_or_default(), &allow.unwrap_or_default())
+                .map_err(|e| usage_error(py, e))?;
         Ok(Settings {
             domain,
             stdlib,
-            deny: deny.unwrap_or_default(),
-            allow: allow.unwrap_or_default(),
+            deny,
+            allow,
         })
+    }
+}
+
+/// `repr(o)`, cut to a line, for messages that say what was passed.
+pub fn short_repr(o: &Bound<'_, PyAny>) -> String {
+    let type_name = o
+        .get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "object".into());
+    let text = o.repr().map(|r| r.to_string()).unwrap_or_default();
+    let text = match text.char_indices().nth(60) {
+        Some((i, _)) => format!("{}...", &text[..i]),
+        None => text,
+    };
+    format!("{type_name} {text}")
+}
+
+/// The text of a domain a formula used, kept so that a pickled [`Reward`]
+/// carries its domain rather than the path of a directory that the process
+/// unpickling it (a Ray worker) may not have.
+#[derive(Debug, Clone)]
+struct DomainCopy {
+    /// The name `use` refers to (the file's stem).
+    name: String,
+    /// How diagnostics name the file (its path, or `<stdlib>/NAME.drl`).
+    shown: String,
+    /// The `.drl` text.
+    text: String,
+}
+
+impl DomainCopy {
+    /// The domains of a compile: every file but the compiled one.
+    fn of(c: &Compiled) -> Vec<DomainCopy> {
+        c.files
+            .iter()
+            .skip(1)
+            .map(|f| DomainCopy {
+                name: Path::new(&f.name)
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                shown: f.name.clone(),
+                text: f.text.clone(),
+            })
+            .collect()
     }
 }
 
@@ -200,13 +261,15 @@ pub struct Reward {
     source: String,
     name: String,
     settings: Settings,
+    domains: Vec<DomainCopy>,
     formatted: String,
     range: Option<(f64, f64)>,
     diagnostics: Vec<Py<Diagnostic>>,
 }
 
 /// Compiles a formula; raises `derl.CompileError` with the rendered
-/// diagnostics when it has errors.
+/// diagnostics when it has errors, `derl.UsageError` for options `derlc`
+/// refuses.
 #[pyfunction]
 #[pyo3(signature = (source, *, domain=None, stdlib=None, deny=None, allow=None, name=None))]
 pub fn compile(
@@ -218,11 +281,28 @@ pub fn compile(
     allow: Option<Vec<String>>,
     name: Option<String>,
 ) -> PyResult<Reward> {
-    let settings = Settings::new(domain, stdlib, deny, allow)?;
+    let settings = Settings::new(py, domain, stdlib, deny, allow)?;
     let name = name.unwrap_or_else(|| "<formula>".to_string());
-    let file = SourceFile::new(name.clone(), source);
+    build(py, SourceFile::new(name, source), settings, &[])
+}
+
+/// Compiles `file` into a [`Reward`]. `renames` maps the path a domain was
+/// read from to the name its diagnostics should show (an unpickled reward's
+/// domains are read from a temporary directory but keep their names).
+fn build(
+    py: Python<'_>,
+    file: SourceFile,
+    settings: Settings,
+    renames: &[(String, String)],
+) -> PyResult<Reward> {
+    let name = file.name.clone();
     let options = settings.options();
-    let compiled = py.detach(|| Compiler::new(options).compile(&file));
+    let mut compiled = py.detach(|| Compiler::new(options).compile(&file));
+    for f in compiled.files.iter_mut().skip(1) {
+        if let Some((_, shown)) = renames.iter().find(|(read, _)| *read == f.name) {
+            f.name = shown.clone();
+        }
+    }
     let diags = diagnostics(py, &compiled)?;
     if compiled.has_errors() {
         let rendered: String = diags.iter().map(|d| d.get().rendered.clone()).collect();
@@ -254,11 +334,88 @@ pub fn compile(
         scorer,
         source: file.text,
         name,
+        domains: DomainCopy::of(&compiled),
         settings,
         formatted,
         range: compiled.range(),
         diagnostics: diags,
     })
+}
+
+/// Removes a directory when dropped, whatever happened in between.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        // Nothing to report to: a temporary directory left behind is harmless.
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Rebuilds a pickled [`Reward`]: its source compiled against the texts of
+/// the domains it used, written to a temporary directory for the compile
+/// and removed after it. (The pickle of `Reward.__reduce__`.)
+#[pyfunction]
+#[pyo3(name = "_rebuild")]
+pub fn rebuild(
+    py: Python<'_>,
+    source: String,
+    name: String,
+    domain: Option<String>,
+    deny: Vec<String>,
+    allow: Vec<String>,
+    domains: Vec<(String, String, String)>,
+) -> PyResult<Reward> {
+    let mut renames = Vec::new();
+    let mut stdlib = Vec::new();
+    let mut _guard = None;
+    if !domains.is_empty() {
+        let tempfile = py.import("tempfile")?;
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("prefix", "derl-domains-")?;
+        let dir: PathBuf = tempfile
+            .call_method("mkdtemp", (), Some(&kwargs))?
+            .extract()?;
+        _guard = Some(RemoveOnDrop(dir.clone()));
+        for (domain_name, shown, text) in &domains {
+            // A name `use` can refer to: never a path out of the directory.
+            if domain_name.is_empty()
+                || !domain_name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_')
+            {
+                return Err(PyRuntimeError::new_err(format!(
+                    "cannot unpickle {name}: {domain_name:?} is not a domain name"
+                )));
+            }
+            let path = dir.join(format!("{domain_name}.drl"));
+            std::fs::write(&path, text)
+                .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;
+            renames.push((path.display().to_string(), shown.clone()));
+        }
+        stdlib.push(dir);
+    }
+    let settings = Settings {
+        domain,
+        stdlib,
+        deny,
+        allow,
+    };
+    build(py, SourceFile::new(name, source), settings, &renames)
+}
+
+/// The text of a formula file, read as `derlc` reads it: raises
+/// `derl.FileError` for a file that is missing, unreadable or not UTF-8
+/// (with the line and column of its first bad byte).
+#[pyfunction]
+#[pyo3(name = "_read_source")]
+pub fn read_source(py: Python<'_>, path: PathBuf) -> PyResult<String> {
+    read_file(py, &path).map(|f| f.text)
+}
+
+fn read_file(py: Python<'_>, path: &Path) -> PyResult<SourceFile> {
+    options::read_source(path)
+        .map_err(|e| file_error(py, e.message, &path.display().to_string(), e.at))
 }
 
 #[pymethods]
@@ -302,9 +459,17 @@ impl Reward {
         };
         let array = crate::columns::output(out, view.len()).map_err(|e| e.into_py(py))?;
         {
-            let mut rw = array
-                .try_readwrite()
-                .map_err(|e| InputError::column("out", format!("out: {e}")).into_py(py))?;
+            let mut rw = array.try_readwrite().map_err(|e| {
+                let why = match e {
+                    numpy::BorrowError::AlreadyBorrowed => {
+                        "the array is borrowed elsewhere (is it also one of the inputs?); \
+                         pass a separate array"
+                            .to_string()
+                    }
+                    other => other.to_string(),
+                };
+                InputError::column("out", format!("out: {why}")).into_py(py)
+            })?;
             let slice = rw
                 .as_slice_mut()
                 .map_err(|e| InputError::column("out", format!("out: {e}")).into_py(py))?;
@@ -387,20 +552,25 @@ impl Reward {
     fn horizon(&self) -> Option<u32> {
         self.scorer.program().horizon()
     }
-    /// Rebuilds by compiling the source again with the same settings.
+    /// Pickles as the source, the options and the text of every domain the
+    /// formula used (never a `stdlib` path, which the unpickling process may
+    /// not have): [`rebuild`] compiles it again, to the same bounds.
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let compile = py.import("derl._derl")?.getattr("compile")?;
-        let kwargs = PyDict::new(py);
-        kwargs.set_item("domain", &self.settings.domain)?;
-        kwargs.set_item("stdlib", &self.settings.stdlib)?;
-        kwargs.set_item("deny", &self.settings.deny)?;
-        kwargs.set_item("allow", &self.settings.allow)?;
-        kwargs.set_item("name", &self.name)?;
-        let partial = py
-            .import("functools")?
-            .getattr("partial")?
-            .call((compile,), Some(&kwargs))?;
-        (partial, (self.source.clone(),)).into_pyobject(py)
+        let rebuild = py.import("derl._derl")?.getattr("_rebuild")?;
+        let domains: Vec<(String, String, String)> = self
+            .domains
+            .iter()
+            .map(|d| (d.name.clone(), d.shown.clone(), d.text.clone()))
+            .collect();
+        let args = (
+            self.source.clone(),
+            self.name.clone(),
+            self.settings.domain.clone(),
+            self.settings.deny.clone(),
+            self.settings.allow.clone(),
+            domains,
+        );
+        (rebuild, args).into_pyobject(py)
     }
     fn __repr__(&self) -> String {
         let range = match self.range {
@@ -468,7 +638,9 @@ impl Report {
 }
 
 /// Checks a reward or domain file, as `derlc check` does: never raises for
-/// errors in the formula (they are in the report), only for unreadable files.
+/// errors in the formula (they are in the report), only for a file that
+/// cannot be read (`derl.FileError`) and for options `derlc` refuses
+/// (`derl.UsageError`).
 #[pyfunction]
 #[pyo3(signature = (path, *, domain=None, stdlib=None, deny=None, allow=None))]
 pub fn check(
@@ -479,15 +651,9 @@ pub fn check(
     deny: Option<Vec<String>>,
     allow: Option<Vec<String>>,
 ) -> PyResult<Report> {
-    let settings = Settings::new(domain, stdlib, deny, allow)?;
-    let shown = path.display().to_string();
-    let bytes = std::fs::read(&path).map_err(|e| PyOSError::new_err(format!("{shown}: {e}")))?;
-    // As `derlc check` reads it: a byte-order mark is skipped.
-    let file = SourceFile::from_bytes(shown.clone(), bytes).map_err(|at| {
-        PyValueError::new_err(format!(
-            "{shown}: not UTF-8 text (invalid byte at offset {at})"
-        ))
-    })?;
+    let settings = Settings::new(py, domain, stdlib, deny, allow)?;
+    let file = read_file(py, &path)?;
+    let shown = file.name.clone();
     let options = settings.options();
     let compiled = py.detach(|| Compiler::new(options).compile(&file));
     Ok(Report {

@@ -49,6 +49,27 @@ pub fn compile_error(py: Python<'_>, message: String, diagnostics: Vec<Py<PyAny>
     raise(py, "CompileError", (message, diagnostics).into_pyobject(py))
 }
 
+/// A `derl.UsageError(message)`: an option `derlc` refuses with exit code 2.
+pub fn usage_error(py: Python<'_>, message: String) -> PyErr {
+    raise(py, "UsageError", (message,).into_pyobject(py))
+}
+
+/// A `derl.FileError(message, path, line, column)`: a file that cannot be
+/// read as a formula (`line`/`column` locate a byte that is not UTF-8).
+pub fn file_error(
+    py: Python<'_>,
+    message: String,
+    path: &str,
+    at: Option<(usize, usize)>,
+) -> PyErr {
+    let (line, column) = (at.map(|a| a.0), at.map(|a| a.1));
+    raise(
+        py,
+        "FileError",
+        (message, path, line, column).into_pyobject(py),
+    )
+}
+
 fn raise(py: Python<'_>, class: &str, args: PyResult<Bound<'_, PyTuple>>) -> PyErr {
     let made = args.and_then(|args| {
         py.import("derl.errors")?

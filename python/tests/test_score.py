@@ -124,8 +124,25 @@ def test_out_is_written_and_returned() -> None:
         assert e.value.column == "out"
     frozen = np.zeros(3)
     frozen.flags.writeable = False
-    with pytest.raises(derl.InputError, match="out: "):
+    with pytest.raises(derl.InputError, match="out: the array is read-only"):
         r.score(g, out=frozen)
+    with pytest.raises(derl.InputError, match="is it also one of the inputs"):
+        r.score(g, out=g["g1"])
+
+
+def test_out_errors_say_what_was_passed() -> None:
+    r = derl.compile("0.5 * g1 + 0.5 * g3", domain="paper_math")
+    g = {"g1": np.full(3, 0.5), "g3": np.full(3, 0.5)}
+    for bad, match in [
+        (np.zeros(2), r"of 3 values \(one per row\), found shape \[2\]"),
+        (np.zeros((3, 1)), r"1-D array of 3 values .* found shape \[3, 1\]"),
+        (np.zeros(6)[::2], r"contiguous array, found strides \[16\]"),
+        (np.zeros(3, np.int64), "dtype is int64; expected float64"),
+        ([0.0, 0.0, 0.0], r"found list \[0\.0, 0\.0, 0\.0\]"),
+    ]:
+        with pytest.raises(derl.InputError, match=match) as e:
+            r.score(g, out=bad)  # type: ignore[arg-type]
+        assert e.value.column == "out"
 
 
 def household() -> derl.Reward:
@@ -137,6 +154,26 @@ def expect_input_error(match: str, column: str | None, row: int | None, *args: o
     with pytest.raises(derl.InputError, match=match) as e:
         reward.score(*args)  # type: ignore[arg-type]
     assert (e.value.column, e.value.row) == (column, row), str(e.value)
+
+
+def test_the_signal_with_the_wrong_step_count_is_blamed() -> None:
+    reward = derl.compile("use household;\nreward mean(subgoal, all) * mean(moved, all);")
+    prims = {"success": np.array([1.0, 0.0])}
+    lengths = np.array([3, 1])
+    right, short = np.full(4, 0.5), np.full(3, 0.5)
+    # Whichever comes first in the dict, the one that disagrees with lengths.
+    for sigs, wrong in [
+        ({"subgoal": right, "moved": short}, "moved"),
+        ({"subgoal": short, "moved": right}, "subgoal"),
+    ]:
+        with pytest.raises(
+            derl.InputError, match=f"signal `{wrong}` has 3 steps; lengths add up to 4"
+        ) as e:
+            reward.score(prims, sigs, lengths)
+        assert e.value.column == wrong
+    with pytest.raises(derl.InputError, match="signals: the 2-D array has 3 rows") as e:
+        reward.score(prims, np.full((3, 4), 0.5, order="F"), lengths)
+    assert e.value.column == "signals"
 
 
 def test_bad_input_raises_naming_column_and_row() -> None:
@@ -219,6 +256,23 @@ def test_bad_input_raises_naming_column_and_row() -> None:
     )
     expect_input_error(
         r"lengths, row 1: -1 is not a step count", "lengths", 1, prims, sigs, np.array([2, -1, 2])
+    )
+    expect_input_error(
+        r"lengths: .* found list with float 1\.5 at index 1",
+        "lengths",
+        None,
+        prims,
+        sigs,
+        [2, 1.5, 1],
+    )
+    expect_input_error(r"lengths: .* found int 3", "lengths", None, prims, sigs, 3)
+    expect_input_error(
+        r"lengths: expected a 1-D array .* found shape \[3, 1\]",
+        "lengths",
+        None,
+        prims,
+        sigs,
+        lengths[:, None],
     )
     expect_input_error("signals need lengths=", "lengths", None, prims, sigs)
     expect_input_error(
