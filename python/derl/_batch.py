@@ -12,12 +12,12 @@ from __future__ import annotations
 import inspect
 import os
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from derl._derl import Reward, compile
+from derl._derl import Reward, _read_source, compile
 from derl.errors import InputError
 
 Formula = str | os.PathLike[str] | Reward
@@ -26,7 +26,7 @@ Formula = str | os.PathLike[str] | Reward
 Primitive = Callable[..., float]
 """Called as ``f(completion, **row)`` with the keywords it accepts; returns a number."""
 
-Signal = Callable[..., Sequence[float]]
+Signal = Callable[..., Sequence[float] | NDArray[Any]]
 """Called like a primitive; returns one value per step of the completion."""
 
 
@@ -36,8 +36,9 @@ def load(formula: Formula, *, domain: str | None, stdlib: Any, name: str | None)
         return formula
     if isinstance(formula, os.PathLike):
         path = os.fspath(formula)
-        with open(path, encoding="utf-8") as f:
-            return compile(f.read(), domain=domain, stdlib=stdlib, name=name or path)
+        # Read as derlc reads it: a file that is not UTF-8 is a derl.FileError
+        # with the line and column of its first bad byte.
+        return compile(_read_source(path), domain=domain, stdlib=stdlib, name=name or path)
     return compile(formula, domain=domain, stdlib=stdlib, name=name)
 
 
@@ -65,9 +66,21 @@ class _Caller:
         return self.fn(completion, **{k: v for k, v in row.items() if k in self.names})
 
 
+class Scored(NamedTuple):
+    """What one batch scored to: a result of its own, so that concurrent
+    calls (verl runs ``compute_score`` from a thread pool) never see each
+    other's values."""
+
+    scores: NDArray[np.float64]
+    """One reward per completion."""
+    primitives: dict[str, NDArray[np.float64]]
+    """Each primitive's column, as the formula read it (clipped if asked)."""
+
+
 class BatchScorer:
     """Computes every primitive and signal of a batch of completions with the
-    user's callables, then scores the batch in one call."""
+    user's callables, then scores the batch in one call. It holds no state
+    between calls, so one scorer may be called from many threads at once."""
 
     reward: Reward
     """The compiled formula."""
@@ -86,13 +99,7 @@ class BatchScorer:
             (reward.primitives, primitives, "primitive"),
             (reward.signals, signals, "signal"),
         ):
-            for n in given:
-                if n not in names:
-                    known = ", ".join(names) or "none"
-                    raise InputError(
-                        f"`{n}` is not a {kind} of this formula's domain (its {kind}s: {known})",
-                        column=n,
-                    )
+            _check_callables(given, names, kind)
         missing = [n for n in reward.reads if n not in primitives and n not in signals]
         if missing:
             raise InputError(
@@ -102,12 +109,15 @@ class BatchScorer:
             )
         self._primitives = [(n, _Caller(f)) for n, f in primitives.items()]
         self._signals = [(n, _Caller(f)) for n, f in signals.items()]
-        self.last: dict[str, NDArray[np.float64]] = {}
-        """The primitive columns of the last batch (for logging)."""
 
-    def __call__(
-        self, completions: Sequence[str], rows: Sequence[Mapping[str, Any]]
-    ) -> NDArray[np.float64]:
+    def accepts(self, keyword: str) -> bool:
+        """True when some callable declares ``keyword`` (or takes ``**kwargs``)."""
+        return any(
+            c.names is None or keyword in c.names for _, c in self._primitives + self._signals
+        )
+
+    def score(self, completions: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> Scored:
+        """Calls the callables on every completion and scores the batch."""
         n = len(completions)
         bounds = self.reward.bounds
         prims: dict[str, NDArray[np.float64]] = {}
@@ -120,8 +130,8 @@ class BatchScorer:
         lengths: NDArray[np.int64] | None = None
         for name, call in self._signals:
             steps = [
-                np.asarray(call(c, row), dtype=np.float64)
-                for c, row in zip(completions, rows, strict=True)
+                _steps(call(c, row), name, i)
+                for i, (c, row) in enumerate(zip(completions, rows, strict=True))
             ]
             these = np.array([len(s) for s in steps], dtype=np.int64)
             if lengths is not None and not np.array_equal(lengths, these):
@@ -137,19 +147,76 @@ class BatchScorer:
             sigs[name] = self._clipped(flat, bounds[name])
         if not self._primitives and lengths is None:
             lengths = np.zeros(n, dtype=np.int64)
-        self.last = prims
-        return self.reward.score(prims, sigs if self._signals else None, lengths)
+        scores = self.reward.score(prims, sigs if self._signals else None, lengths)
+        return Scored(scores, prims)
 
     def _clipped(self, col: NDArray[np.float64], bound: tuple[float, float]) -> NDArray[np.float64]:
         return np.clip(col, bound[0], bound[1]) if self.clip else col
 
 
-def _number(value: Any, name: str, row: int) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
+def _check_callables(given: Any, names: Sequence[str], kind: str) -> None:
+    """Refuses, when the adapter is made, what could only fail per batch: a
+    name the domain lacks, a value that cannot be called."""
+    if not isinstance(given, Mapping):
         raise InputError(
-            f"primitive `{name}`, row {row}: its callable returned {value!r}, not a number",
+            f"{kind}s: expected a dict from {kind} name to a callable, "
+            f"found {type(given).__name__} {_short(given)}"
+        )
+    for n, f in given.items():
+        if n not in names:
+            known = ", ".join(names) or "none"
+            raise InputError(
+                f"`{n}` is not a {kind} of this formula's domain (its {kind}s: {known})",
+                column=n,
+            )
+        if not callable(f):
+            returns = "a number" if kind == "primitive" else "one number per step"
+            raise InputError(
+                f"{kind} `{n}`: expected a callable f(completion, **row) returning {returns}, "
+                f"found {type(f).__name__} {_short(f)}",
+                column=n,
+            )
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, cut to fit in a message."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _number(value: Any, name: str, row: int) -> float:
+    """A primitive callable's value as a float. Only numbers (Python's,
+    numpy's, a 0-d array or tensor) are: ``float("0.5")`` would parse a
+    string, which is far more often a bug than a value."""
+    if not isinstance(value, str | bytes | bytearray) and hasattr(type(value), "__float__"):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            pass
+    raise InputError(
+        f"primitive `{name}`, row {row}: its callable returned {type(value).__name__} "
+        f"{_short(value)}, not a number (return a float)",
+        column=name,
+        row=row,
+    )
+
+
+def _steps(value: Any, name: str, row: int) -> NDArray[np.float64]:
+    """A signal callable's value: a 1-D sequence of numbers, as float64."""
+    array = None
+    if not isinstance(value, str | bytes | bytearray):
+        try:
+            array = np.asarray(value)
+        except (TypeError, ValueError):  # ragged lists
+            array = None
+    if array is None or array.dtype.kind not in "biuf" or array.ndim != 1:
+        found = f"{type(value).__name__} {_short(value)}"
+        if array is not None and array.dtype.kind in "biuf":
+            found += f" (shape {list(array.shape)})"
+        raise InputError(
+            f"signal `{name}`, row {row}: its callable returned {found}; expected one number "
+            "per step (a list or 1-D array of floats)",
             column=name,
             row=row,
-        ) from None
+        )
+    return array.astype(np.float64, copy=False)

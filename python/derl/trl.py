@@ -23,13 +23,24 @@ the mean of each primitive is logged as ``NAME/PRIMITIVE``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 from derl._batch import BatchScorer, Formula, Primitive, Signal, load
 from derl._derl import Reward
 
-__all__ = ["RewardFunction", "reward_function"]
+__all__ = ["DroppedColumnWarning", "RewardFunction", "reward_function"]
+
+_BATCH_WIDE = frozenset({"trainer_state", "log_extra", "log_metric"})
+"""The keywords GRPOTrainer passes about the whole batch rather than per row."""
+
+
+class DroppedColumnWarning(UserWarning):
+    """A keyword the reward function was called with could not be passed to
+    the callables row by row (it is not one entry per completion)."""
 
 
 def _text(completion: Any) -> str:
@@ -57,6 +68,7 @@ class RewardFunction:
         self.__name__ = name
         self.__qualname__ = name
         self._log_primitives = log_primitives
+        self._warned: set[str] = set()
 
     def __call__(
         self,
@@ -66,25 +78,46 @@ class RewardFunction:
         **kwargs: Any,
     ) -> list[float | None]:
         n = len(completions)
-        # Per-row values: the lists TRL passes with one entry per completion
-        # (prompts, ids, dataset columns); the rest (trainer_state, log_metric, ...)
-        # are about the batch.
-        columns: dict[str, Sequence[Any]] = {
-            k: v for k, v in kwargs.items() if isinstance(v, list) and len(v) == n
-        }
+        columns = self._columns(n, kwargs)
         if prompts is not None:
             columns["prompt"] = prompts
         if completion_ids is not None:
             columns["completion_ids"] = completion_ids
         rows = [{k: v[i] for k, v in columns.items()} for i in range(n)]
-        scores = self._scorer([_text(c) for c in completions], rows)
+        scored = self._scorer.score([_text(c) for c in completions], rows)
         log_metric = kwargs.get("log_metric")
         if self._log_primitives and callable(log_metric) and n > 0:
-            for name, col in self._scorer.last.items():
+            for name, col in scored.primitives.items():
                 log_metric(f"{self.__name__}/{name}", float(col.mean()))
         # TRL's protocol allows None (no reward); a formula always has one.
-        values: list[float | None] = scores.tolist()
+        values: list[float | None] = scored.scores.tolist()
         return values
+
+    def _columns(self, n: int, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+        """The per-row values: what TRL passes with one entry per completion
+        (the dataset's columns). Its batch-wide keywords are not columns; any
+        other keyword that is not one entry per completion cannot be handed
+        to the callables row by row, and a warning says so, once per name."""
+        columns: dict[str, Any] = {}
+        for k, v in kwargs.items():
+            if k in _BATCH_WIDE:
+                continue
+            if isinstance(v, Sequence | np.ndarray) and not isinstance(v, str | bytes):
+                if len(v) == n:
+                    columns[k] = v
+                    continue
+                why = f"it has {len(v)} entries for {n} completions"
+            else:
+                why = f"it is a {type(v).__name__}, not one entry per completion"
+            if k not in self._warned:
+                self._warned.add(k)
+                warnings.warn(
+                    f"{self.__name__}: dataset column `{k}` is dropped ({why}); the "
+                    "primitive callables will not receive it",
+                    DroppedColumnWarning,
+                    stacklevel=3,
+                )
+        return columns
 
 
 def reward_function(

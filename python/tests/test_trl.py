@@ -4,6 +4,7 @@ causal LM and a character tokenizer built here (nothing is downloaded)."""
 from __future__ import annotations
 
 import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -156,7 +157,7 @@ def test_reward_functions_check_their_callables_and_values(tmp_path: Path) -> No
         return "x"
 
     bad = derl.trl.reward_function(FORMULA, {"share_a": not_a_number, "length": length}, **kw)
-    with pytest.raises(derl.InputError, match="row 0: its callable returned 'x', not a number"):
+    with pytest.raises(derl.InputError, match="row 0: its callable returned str 'x', not a number"):
         bad(["a"])
     # Conversational completions score their last message; dataset columns
     # reach the callables that name them.
@@ -176,3 +177,89 @@ def test_reward_functions_pickle(tmp_path: Path) -> None:
     )
     back = pickle.loads(pickle.dumps(f))
     assert back.__name__ == "derl" and back(["aab"]) == f(["aab"])
+
+
+HOUSEHOLD = "use household;\nreward 0.5 * success + 0.5 * mean(subgoal, all);"
+
+
+def test_only_numbers_are_values(tmp_path: Path) -> None:
+    (tmp_path / "text.drl").write_text(DOMAIN)
+    for value in ["0.5", b"0.5", None, [0.5], np.array([0.5, 0.5]), {"v": 0.5}]:
+        f = derl.trl.reward_function(
+            "use text;\nreward share_a;", {"share_a": lambda c, v=value: v}, stdlib=tmp_path
+        )
+        with pytest.raises(
+            derl.InputError, match=r"share_a`, row 0: its callable returned \S+ "
+        ) as e:
+            f(["a"])
+        assert (e.value.column, e.value.row) == ("share_a", 0)
+    # Python's, numpy's and 0-d numbers are numbers.
+    numbers: list[Any] = [1, True, 0.25, np.float32(0.25), np.int64(1), np.array(0.25)]
+    for number in numbers:
+        f = derl.trl.reward_function(
+            "use text;\nreward share_a;", {"share_a": lambda c, v=number: v}, stdlib=tmp_path
+        )
+        assert f(["a"]) == [float(number)]
+
+
+def test_signal_values_are_lists_of_numbers() -> None:
+    def success(completion: str) -> float:
+        return 1.0
+
+    for steps, found in [
+        (["0.5", "1"], "list"),
+        ("0.5", "str"),
+        (0.5, r"float 0\.5 \(shape \[\]\)"),
+        ([[0.5], [1.0]], r"list .* \(shape \[2, 1\]\)"),
+        ([0.5, None], "list"),
+        ([[0.5], 1.0], "list"),
+    ]:
+        f = derl.trl.reward_function(
+            HOUSEHOLD, {"success": success}, signals={"subgoal": lambda c, s=steps: s}
+        )
+        with pytest.raises(
+            derl.InputError, match=f"signal `subgoal`, row 0: its callable returned {found}"
+        ) as e:
+            f(["a"])
+        assert (e.value.column, e.value.row) == ("subgoal", 0)
+    ok = derl.trl.reward_function(
+        HOUSEHOLD, {"success": success}, signals={"subgoal": lambda c: np.array([0, 1])}
+    )
+    assert ok(["a"]) == [0.5 + 0.5 * 0.5]
+
+
+def test_what_cannot_be_called_is_refused_when_the_function_is_made(tmp_path: Path) -> None:
+    (tmp_path / "text.drl").write_text(DOMAIN)
+    kw: dict[str, Any] = {"domain": "text", "stdlib": tmp_path}
+    with pytest.raises(
+        derl.InputError, match=r"primitive `length`: expected a callable .* found float 0\.5"
+    ) as e:
+        derl.trl.reward_function(FORMULA, {"share_a": share_a, "length": 0.5}, **kw)  # type: ignore[dict-item]
+    assert e.value.column == "length"
+    with pytest.raises(
+        derl.InputError, match=r"signal `subgoal`: expected a callable .* found str"
+    ):
+        derl.trl.reward_function(HOUSEHOLD, {"success": len}, signals={"subgoal": "steps"})  # type: ignore[dict-item]
+    with pytest.raises(derl.InputError, match="primitives: expected a dict .* found list"):
+        derl.trl.reward_function(FORMULA, [share_a, length], **kw)  # type: ignore[arg-type]
+
+
+def test_a_column_that_cannot_be_passed_per_row_is_named(tmp_path: Path) -> None:
+    (tmp_path / "text.drl").write_text(DOMAIN)
+    f = derl.trl.reward_function(
+        "use text;\nreward share_a;", {"share_a": lambda c, **row: share_a(c)}, stdlib=tmp_path
+    )
+    with pytest.warns(
+        derl.trl.DroppedColumnWarning, match=r"column `answer` is dropped \(it has 1 entries for 2"
+    ):
+        f(["a", "b"], answer=["a"], trainer_state=None, log_metric=None)
+    with pytest.warns(
+        derl.trl.DroppedColumnWarning, match=r"column `level` is dropped \(it is a int"
+    ):
+        f(["a", "b"], level=3)
+    # Once per name: the second batch does not warn again.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        f(["a", "b"], answer=["a"], level=3)
+        # Tuples and arrays of one entry per completion are columns.
+        assert f(["a", "b"], answer=("a", "b"), score=np.array([1, 2])) == [1.0, 0.0]
