@@ -14,6 +14,8 @@
 //! - [`train`]: one inner run (`derl train`, and each candidate of a bi-level run);
 //! - [`meta`]: the Meta-Optimizer (masked sampling, SFT, outer GRPO);
 //! - [`outer`]: the bi-level loop `derl run`, checkpoints, the final protocol, plots;
+//! - [`rundir`]: run directories: the marker, and `--force` that deletes only what we wrote;
+//! - [`output`]: stdout for commands: a closed pipe ends quietly, a full disk exits 2;
 //! - [`seed`]: derived seeds of a run's random streams;
 //! - [`stats`]: mean, std and seeded bootstrap intervals;
 //! - [`evidence`]: `derl results`, the table over outer seeds with paired intervals.
@@ -28,9 +30,11 @@ pub mod household;
 pub mod lab;
 pub mod meta;
 pub mod outer;
+pub mod output;
 pub mod policy;
 pub mod reward;
 pub mod rollout;
+pub mod rundir;
 pub mod seed;
 pub mod stats;
 pub mod train;

@@ -4,25 +4,21 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{CommandFactory, Parser, Subcommand};
 
 use derl_runtime::config::TrainConfig;
 use derl_runtime::env::{self, Environment, Episode, Visit};
+use derl_runtime::output;
 use derl_runtime::policy::Policy;
 use derl_runtime::reward::Reward;
 use derl_runtime::rollout::{self, Sampling, SplitScore};
+use derl_runtime::rundir;
 use derl_runtime::train::{self, TrainError, TrainOptions};
 
 mod report;
 
-/// `println!` that ignores a closed stdout (`derl report ... | head` must not panic).
-macro_rules! say {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
-}
+use derl_runtime::say;
 
 #[derive(Parser)]
 #[command(
@@ -135,12 +131,9 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match run(cli) {
+    match run(cli).and_then(|()| Ok(output::flush()?)) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
+        Err(e) => output::exit_with(&e),
     }
 }
 
@@ -229,22 +222,7 @@ fn run(cli: Cli) -> Result<()> {
             for w in warnings {
                 eprintln!("{w}");
             }
-            if out.exists() {
-                let non_empty = std::fs::read_dir(&out)
-                    .with_context(|| format!("reading {}", out.display()))?
-                    .next()
-                    .is_some();
-                if non_empty && !force {
-                    bail!(
-                        "run directory {} already exists; choose another --out or pass --force to replace it",
-                        out.display()
-                    );
-                }
-                if non_empty {
-                    std::fs::remove_dir_all(&out)
-                        .with_context(|| format!("removing {}", out.display()))?;
-                }
-            }
+            rundir::create(&out, rundir::Kind::Train, force, None)?;
             let opts = TrainOptions {
                 out: Some(out.clone()),
                 init,

@@ -159,8 +159,7 @@ impl Reward {
             ..derl::Options::default()
         };
         let compiled = derl::compile(&file, &options);
-        let mut diagnostics = compiled.diagnostics.clone();
-        diagnostics.extend(foreign_uses(&compiled, domain));
+        let diagnostics = leading_errors(&compiled, domain);
         let rendered: Vec<String> = diagnostics
             .iter()
             .map(|d| {
@@ -217,6 +216,48 @@ impl Reward {
     }
 }
 
+/// The diagnostics of compiling a reward for `domain`, the real problem
+/// first: a domain file given as a reward, or a `use` of another domain,
+/// explains the duplicate names that reading the environment's domain
+/// beside it causes, so those are left out.
+fn leading_errors(compiled: &derl::Compiled, domain: &str) -> Vec<derl::Diagnostic> {
+    let consequence = |d: &&derl::Diagnostic| d.code != "duplicate-name";
+    if let Some(d) = domain_file(compiled) {
+        return vec![d];
+    }
+    let foreign = foreign_uses(compiled, domain);
+    if foreign.is_empty() {
+        return compiled.diagnostics.clone();
+    }
+    foreign
+        .into_iter()
+        .chain(compiled.diagnostics.iter().filter(consequence).cloned())
+        .collect()
+}
+
+/// An error when the file is a domain file (declarations, no `reward`).
+fn domain_file(compiled: &derl::Compiled) -> Option<derl::Diagnostic> {
+    use derl::syntax::ast::ItemKind;
+    let module = compiled.module.as_ref()?;
+    let decl = module.items.iter().find_map(|i| match &i.kind {
+        ItemKind::Decl(d) => Some(d.name.span),
+        _ => None,
+    })?;
+    let has_reward = module
+        .items
+        .iter()
+        .any(|i| matches!(i.kind, ItemKind::Reward { .. }));
+    (!has_reward).then(|| {
+        derl::Diagnostic::error(
+            "domain-file",
+            decl,
+            "this is a domain file (it declares primitives and signals), not a reward",
+        )
+        .with_label("a declaration")
+        .with_help("pass a reward file that `use`s this domain, e.g. examples/<env>/avg.drl")
+    })
+}
+
 /// An error for each `use` of a domain other than the environment's: its
 /// rewards would read columns this environment does not produce, or produces
 /// with another meaning.
@@ -267,5 +308,28 @@ mod tests {
         assert!(Reward::compile(domain, "r.drl", &own).is_ok());
         // No `use`: the environment's domain is implied.
         assert!(Reward::compile(domain, "r.drl", "reward success;").is_ok());
+    }
+
+    /// Another environment's reward, or a domain file, is refused for what
+    /// it is, not for the duplicate names reading two domains causes.
+    #[test]
+    fn the_real_error_leads() {
+        let err = format!(
+            "{:#}",
+            Reward::compile("household", "r.drl", "use lab;\nreward success;\n").unwrap_err()
+        );
+        assert!(err.contains("[wrong-domain]"), "{err}");
+        assert!(!err.contains("duplicate-name"), "{err}");
+        let stdlib = include_str!("../../stdlib/household.drl");
+        let err = format!(
+            "{:#}",
+            Reward::compile("household", "household.drl", stdlib).unwrap_err()
+        );
+        assert!(
+            err.contains("[domain-file]") && err.contains("this is a domain file"),
+            "{err}"
+        );
+        assert!(!err.contains("duplicate-name"), "{err}");
+        assert!(derl::check::codes::explain("domain-file").is_some());
     }
 }

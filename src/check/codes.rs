@@ -154,6 +154,21 @@ Example (household, success in [0, 1]):
     if success > 0.5 then 1 / success else 0     // fine",
     ),
     (
+        "domain-file",
+        "error[domain-file]: a domain file was given where a reward file is expected.
+
+A domain file (stdlib/NAME.drl) declares the primitives and signals an
+environment produces and its horizon; it has no `reward`. A reward file
+`use`s a domain and ends in `reward EXPR;`. Compiling a domain file as a
+reward declares every name a second time, which is not the real problem.
+
+How to fix: pass a reward file that uses the domain.
+
+Example:
+    derl train --reward stdlib/household.drl ...       // refused
+    derl train --reward examples/household/avg.drl ... // fine",
+    ),
+    (
         "duplicate-horizon",
         "error[duplicate-horizon]: a file declares `horizon` twice.
 

@@ -173,10 +173,23 @@ pub enum Event {
     Cluster(serde_json::Value),
 }
 
-/// Reads a finished run's record (`None` if it never finished).
+impl Status {
+    /// An outcome of the run itself (trained, non-finite, over its cap),
+    /// which a resumed run keeps; the others (the run could not start,
+    /// panicked or was cancelled) say nothing about its reward and are
+    /// retried on resume, so a run fixed after a failure does not read the
+    /// failure back.
+    pub fn is_outcome(self) -> bool {
+        matches!(self, Status::Ok | Status::NonFinite | Status::TimedOut)
+    }
+}
+
+/// Reads a finished run's record (`None` if it never finished, or ended in
+/// a failure that is retried: see [`Status::is_outcome`]).
 pub fn read_record(dir: &Path) -> Option<InnerRecord> {
     let text = std::fs::read_to_string(dir.join(RESULT_FILE)).ok()?;
-    serde_json::from_str(&text).ok()
+    let rec: InnerRecord = serde_json::from_str(&text).ok()?;
+    rec.status.is_outcome().then_some(rec)
 }
 
 /// Turns what `train` returned (or its panic) into a record scored by `kind`.
@@ -368,6 +381,10 @@ mod tests {
             read_record(&dir.join("j2")).unwrap().status,
             Status::TimedOut
         );
+        // A failure that is not the run's outcome is retried on resume.
+        assert!(dir.join("j3").join(RESULT_FILE).exists());
+        assert!(read_record(&dir.join("j3")).is_none());
+        assert!(read_record(&dir.join("j0")).is_none());
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -19,6 +19,7 @@
 //! - [`external`]: the contract of external inner trainers (`[inner] command`);
 //! - [`worker`]: the built-in inner run as a command (`derl inner-run`);
 //! - [`ray`]: the Ray executor's driver protocol;
+//! - [`failures`]: failed inner runs counted; a phase that only failed stops the run;
 //! - [`fsx`]: atomic writes;
 //! - [`results`]: the final table;
 //! - [`plots`]: PNG plots.
@@ -27,6 +28,7 @@ pub mod config;
 pub mod exec;
 pub mod executor;
 pub mod external;
+pub mod failures;
 pub mod fsx;
 pub mod plots;
 pub mod ray;
@@ -207,6 +209,8 @@ pub(crate) struct Log {
     tty: bool,
     multi: MultiProgress,
     file: Mutex<std::fs::File>,
+    /// Why stdout stopped taking JSON lines.
+    stdout_failed: Mutex<Option<crate::output::StdoutError>>,
 }
 
 impl Log {
@@ -229,6 +233,7 @@ impl Log {
             tty,
             multi,
             file: Mutex::new(file),
+            stdout_failed: Mutex::new(None),
         })
     }
 
@@ -240,11 +245,34 @@ impl Log {
             let _ = f.flush();
         }
         if self.json {
-            println!("{line}");
+            self.json_line(&line);
         } else if !self.quiet && self.tty {
             let _ = self.multi.println(text.as_ref());
         } else if !self.quiet {
             eprintln!("{}", text.as_ref());
+        }
+    }
+
+    /// A JSON log line on stdout; after stdout failed once, none (the run
+    /// goes on: its files are its product), and [`Log::finish`] reports it.
+    fn json_line(&self, line: &str) {
+        let Ok(mut failed) = self.stdout_failed.lock() else {
+            return;
+        };
+        if failed.is_none()
+            && let Err(e) = crate::output::line(format_args!("{line}"))
+        {
+            *failed = Some(e);
+        }
+    }
+
+    /// The stdout failure of the JSON log lines, if any (a closed pipe
+    /// exits 0 quietly, see [`crate::output::exit_with`]).
+    fn finish(&self) -> Result<()> {
+        let failed = self.stdout_failed.lock().ok().and_then(|mut f| f.take());
+        match failed {
+            Some(e) => Err(e.into()),
+            None => Ok(crate::output::flush()?),
         }
     }
 
@@ -287,70 +315,195 @@ pub fn main(args: RunArgs) -> Result<()> {
     // The Meta-Optimizer runs on this thread between inner runs; libtorch's
     // OpenMP pool would otherwise spin against the inner runs for the cores.
     tch::set_num_threads(1);
-    let (dir, cfg, fresh) = match &args.resume {
-        Some(dir) => {
-            let p = dir.join(files::CONFIG);
-            if !p.exists() {
-                bail!(
-                    "{} is not a `derl run` directory (no {})",
-                    dir.display(),
-                    files::CONFIG
-                );
-            }
-            (dir.clone(), RunConfig::load(&p)?, false)
-        }
-        None => {
-            let (Some(config), Some(out)) = (&args.config, &args.out) else {
-                bail!("`derl run` needs a config and --out DIR, or --resume DIR");
-            };
-            let mut cfg = RunConfig::load(config)?;
-            if let Some(s) = args.seed {
-                cfg.seed = s;
-            }
-            if let Some(name) = &args.env {
-                cfg.inner.env.name = name.clone();
-                cfg.validate()
-                    .map_err(|e| anyhow::anyhow!("{} with --env {name}: {e}", config.display()))?;
-            }
-            let f = &mut cfg.final_;
-            for b in f.baselines.iter_mut().chain(f.gigpo.as_mut()) {
-                if let Ok(abs) = b.canonicalize() {
-                    *b = abs;
-                }
-            }
-            prepare_dir(out, args.force)?;
-            fsx::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())?;
-            (out.clone(), cfg, true)
-        }
-    };
-    let log = Log::open(&dir, args.quiet, args.json)?;
+    let opened = open(&args)?;
+    let dir = &opened.dir;
+    let cfg = &opened.cfg;
+    let log = Log::open(dir, args.quiet, args.json)?;
     let started = Instant::now();
-    let mut state_meta = if fresh {
-        None
-    } else {
-        load_checkpoint(&dir, &cfg)?
-    };
-    let (mut state, mut meta) = match state_meta.take() {
-        Some(sm) => {
+    let (mut state, mut meta) = match opened.start {
+        Opened::Resumed(st, m) => {
             log.event(
-                json!({"event": "resume", "iterations_done": sm.0.iterations_done}),
+                json!({"event": "resume", "iterations_done": st.iterations_done}),
                 format!(
                     "resuming {} after outer iteration {}",
                     dir.display(),
-                    sm.0.iterations_done
+                    st.iterations_done
                 ),
             );
-            let (mut st, m) = sm;
+            let mut st = *st;
             st.attempts += 1;
-            (st, m)
+            (st, *m)
         }
-        None => warm_start(&dir, &cfg, &log)?,
+        Opened::Fresh(pre) => {
+            let fresh_dir = opened.created;
+            warm_start(dir, cfg, *pre, &log).inspect_err(|_| {
+                // Refused before the first checkpoint: nothing of the run
+                // exists yet, so leave no directory behind.
+                if fresh_dir {
+                    let _ = std::fs::remove_dir_all(dir);
+                }
+            })?
+        }
     };
     let base_elapsed = state.elapsed_s;
-    // What the inner runs' policy builds once (a base model), before any
-    // capped inner run starts; cached, so a resumed run finds it.
-    // Logged when it built something, however fast: a tiny base model is
-    // ready in under a second on an idle machine.
+    let elapsed = |started: &Instant| base_elapsed + started.elapsed().as_secs_f64();
+    prepare_policy(dir, cfg, &log)?;
+    search(dir, cfg, &mut state, &mut meta, &log, &|| elapsed(&started))?;
+    let executor = Executor::of(cfg, dir);
+    let selection = select::select(dir, cfg, &state, &|jobs| {
+        run_with_bars(
+            &log,
+            &executor,
+            jobs,
+            cfg.outer.inner_time_limit_s,
+            "select",
+        )
+    })?;
+    if let Some(sel) = &selection {
+        log_selection(&log, sel);
+    }
+    let mut table = None;
+    if cfg.final_.enabled {
+        let t = results::final_protocol(dir, cfg, &state, selection.as_ref(), &|jobs| {
+            run_with_bars(&log, &executor, jobs, cfg.final_.time_limit_s, "final")
+        })?;
+        state.elapsed_s = elapsed(&started);
+        let tally = failures::of_run(&state, selection.as_ref(), Some(&t));
+        results::write(dir, cfg, &state, selection.as_ref(), &t, &tally)?;
+        let _ = plots::splits(&dir.join(files::PLOTS), &t);
+        log_results(&log, &state, &t);
+        table = Some(t);
+    }
+    state.elapsed_s = elapsed(&started);
+    let tally = failures::of_run(&state, selection.as_ref(), table.as_ref());
+    log.event(
+        json!({"event": "done", "dir": dir.display().to_string(), "elapsed_s": state.elapsed_s,
+               "failures": tally}),
+        format!(
+            "done in {:.1} s (this attempt {:.1} s); wrote {}",
+            state.elapsed_s,
+            started.elapsed().as_secs_f64(),
+            dir.display()
+        ),
+    );
+    // Shown whatever --quiet says: the table's zeros mean less than they seem.
+    if let Some(d) = tally.describe() {
+        eprintln!(
+            "warning: {d}\n  note: a failed run scores 0; events.jsonl and each run's result.json have the details"
+        );
+    }
+    log.finish()
+}
+
+/// How a run directory was opened.
+enum Opened {
+    /// A new run, its configuration checked, nothing trained yet.
+    Fresh(Box<Preflight>),
+    /// A resumed run at its latest checkpoint.
+    Resumed(Box<RunState>, Box<MetaOptimizer>),
+}
+
+/// The run directory, its config, and where the run starts.
+struct OpenRun {
+    dir: PathBuf,
+    cfg: RunConfig,
+    start: Opened,
+    /// The directory was created (or replaced) by this attempt.
+    created: bool,
+}
+
+/// Reads the config and opens the run directory: a new one only once the
+/// config has passed every check that needs no training (the SFT corpus,
+/// the baseline files), so a refused config leaves no directory behind.
+fn open(args: &RunArgs) -> Result<OpenRun> {
+    if let Some(dir) = &args.resume {
+        let cfg = resumable(dir)?;
+        return Ok(match load_checkpoint(dir, &cfg)? {
+            Some((st, m)) => OpenRun {
+                dir: dir.clone(),
+                cfg,
+                start: Opened::Resumed(Box::new(st), Box::new(m)),
+                created: false,
+            },
+            // Killed before the first checkpoint: start over in place.
+            None => OpenRun {
+                start: Opened::Fresh(Box::new(preflight(&cfg, &dir.join(files::CONFIG))?)),
+                dir: dir.clone(),
+                cfg,
+                created: false,
+            },
+        });
+    }
+    let (Some(config), Some(out)) = (&args.config, &args.out) else {
+        bail!("`derl run` needs a config and --out DIR, or --resume DIR");
+    };
+    let mut cfg = RunConfig::load(config)?;
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    if let Some(name) = &args.env {
+        cfg.inner.env.name = name.clone();
+        cfg.validate()
+            .map_err(|e| anyhow::anyhow!("{} with --env {name}: {e}", config.display()))?;
+    }
+    let f = &mut cfg.final_;
+    for b in f.baselines.iter_mut().chain(f.gigpo.as_mut()) {
+        if let Ok(abs) = b.canonicalize() {
+            *b = abs;
+        }
+    }
+    let pre = preflight(&cfg, config)?;
+    crate::rundir::create(
+        out,
+        crate::rundir::Kind::Run,
+        args.force,
+        Some("`derl run --resume DIR` to continue it"),
+    )?;
+    fsx::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())?;
+    Ok(OpenRun {
+        dir: out.clone(),
+        cfg,
+        start: Opened::Fresh(Box::new(pre)),
+        created: true,
+    })
+}
+
+/// The config of a run directory to resume, or why it is not one.
+fn resumable(dir: &Path) -> Result<RunConfig> {
+    use crate::rundir::{Found, Kind};
+    let p = dir.join(files::CONFIG);
+    match crate::rundir::inspect(dir)? {
+        Found::Missing => bail!(
+            "--resume {}: no such directory\n  help: pass the --out directory of an earlier `derl run`",
+            dir.display()
+        ),
+        Found::File => bail!(
+            "--resume {}: this is a file, not a run directory\n  help: pass the --out directory of an earlier `derl run`",
+            dir.display()
+        ),
+        found if crate::rundir::kind_of(dir) == Some(Kind::Train) => bail!(
+            "--resume {}: this is a `derl train` directory (one trained policy), not a `derl run` directory\n  help: --resume continues a bi-level `derl run`; to train again, run `derl train ... --out NEW_DIR`{}",
+            dir.display(),
+            if matches!(found, Found::Ours(_)) {
+                " (or --out it --force)"
+            } else {
+                ""
+            }
+        ),
+        _ if !p.exists() => bail!(
+            "--resume {}: not a `derl run` directory (no {})\n  help: pass the --out directory of an earlier `derl run`",
+            dir.display(),
+            files::CONFIG
+        ),
+        _ => RunConfig::load(&p),
+    }
+}
+
+/// What the inner runs' policy builds once (a base model), before any
+/// capped inner run starts; cached, so a resumed run finds it. Logged when
+/// it built something, however fast: a tiny base model is ready in under a
+/// second on an idle machine.
+fn prepare_policy(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<()> {
     let t = Instant::now();
     if let Some(built) = crate::train::prepare(&cfg.inner, &dir.join(files::CACHE))? {
         log.event(
@@ -362,22 +515,33 @@ pub fn main(args: RunArgs) -> Result<()> {
             ),
         );
     }
+    Ok(())
+}
 
+/// The references, then the outer iterations, each checkpointed.
+fn search(
+    dir: &Path,
+    cfg: &RunConfig,
+    state: &mut RunState,
+    meta: &mut MetaOptimizer,
+    log: &Log,
+    elapsed: &dyn Fn() -> f64,
+) -> Result<()> {
     if state.references.is_none() {
-        state.references = Some(search::references(&dir, &cfg, &state, &log)?);
-        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
-        save_checkpoint(&dir, &state, &meta)?;
+        state.references = Some(search::references(dir, cfg, state, log)?);
+        state.elapsed_s = elapsed();
+        save_checkpoint(dir, state, meta)?;
     }
     let references = state.references.clone().unwrap_or_default();
     let outer_bar = log.bar(cfg.outer.iterations as u64, "outer");
     outer_bar.set_position(state.iterations_done as u64);
     while state.iterations_done < cfg.outer.iterations {
-        let rec = search::iteration(&dir, &cfg, &mut state, &mut meta, &log)?;
+        let rec = search::iteration(dir, cfg, state, meta, log)?;
         state.history.push(rec);
         state.iterations_done += 1;
-        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
-        save_checkpoint(&dir, &state, &meta)?;
-        write_leaderboard(&dir, &state)?;
+        state.elapsed_s = elapsed();
+        save_checkpoint(dir, state, meta)?;
+        write_leaderboard(dir, state)?;
         let _ = plots::outer(&dir.join(files::PLOTS), &state.history, &references);
         outer_bar.inc(1);
         let h = state
@@ -400,92 +564,60 @@ pub fn main(args: RunArgs) -> Result<()> {
         );
     }
     outer_bar.finish_and_clear();
-
-    let executor = Executor::of(&cfg, &dir);
-    let selection = select::select(&dir, &cfg, &state, &|jobs| {
-        run_with_bars(
-            &log,
-            &executor,
-            jobs,
-            cfg.outer.inner_time_limit_s,
-            "select",
-        )
-    })?;
-    if let Some(sel) = &selection {
-        let w = sel.chosen();
-        log.event(
-            json!({"event": "selection", "search": sel.search, "winner": w.formula,
-                   "mean": w.mean, "search_score": w.search_score, "pool": sel.pool,
-                   "ties_at_top_search": sel.ties_at_top_search,
-                   "ties_at_top_selection": sel.ties_at_top_selection}),
-            format!(
-                "selection: `{}` wins (fresh-seed mean {:.3}, search score {:.3}; {} of {} distinct candidates tied at the top of the search, {} after selection)",
-                short(&w.formula, 80),
-                w.mean,
-                w.search_score,
-                sel.ties_at_top_search,
-                sel.pool,
-                sel.ties_at_top_selection
-            ),
-        );
-    }
-    if cfg.final_.enabled {
-        let table = results::final_protocol(&dir, &cfg, &state, selection.as_ref(), &|jobs| {
-            run_with_bars(&log, &executor, jobs, cfg.final_.time_limit_s, "final")
-        })?;
-        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
-        results::write(&dir, &cfg, &state, selection.as_ref(), &table)?;
-        let _ = plots::splits(&dir.join(files::PLOTS), &table);
-        log.event(
-            json!({"event": "results", "rows": table.rows.iter().map(|r| {
-                let mut row = serde_json::Map::new();
-                row.insert("row".into(), json!(r.name));
-                for sp in table.tests() {
-                    row.insert(sp.into(), json!(r.mean(sp)));
-                }
-                serde_json::Value::Object(row)
-            }).collect::<Vec<_>>(),
-                "elapsed_s": state.elapsed_s}),
-            results::markdown_table(&table),
-        );
-    }
-    log.event(
-        json!({"event": "done", "dir": dir.display().to_string(), "elapsed_s": state.elapsed_s}),
-        format!(
-            "done in {:.1} s (this attempt {:.1} s); wrote {}",
-            state.elapsed_s,
-            started.elapsed().as_secs_f64(),
-            dir.display()
-        ),
-    );
     Ok(())
 }
 
-fn prepare_dir(out: &Path, force: bool) -> Result<()> {
-    if out.exists() {
-        let non_empty = std::fs::read_dir(out)
-            .with_context(|| format!("reading {}", out.display()))?
-            .next()
-            .is_some();
-        if non_empty && !force {
-            bail!(
-                "run directory {} already exists; choose another --out, pass --force to replace it, or --resume it",
-                out.display()
-            );
-        }
-        if non_empty {
-            std::fs::remove_dir_all(out).with_context(|| format!("removing {}", out.display()))?;
-        }
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
+fn log_selection(log: &Log, sel: &select::Selection) {
+    let w = sel.chosen();
+    log.event(
+        json!({"event": "selection", "search": sel.search, "winner": w.formula,
+               "mean": w.mean, "search_score": w.search_score, "pool": sel.pool,
+               "ties_at_top_search": sel.ties_at_top_search,
+               "ties_at_top_selection": sel.ties_at_top_selection}),
+        format!(
+            "selection: `{}` wins (fresh-seed mean {:.3}, search score {:.3}; {} of {} distinct candidates tied at the top of the search, {} after selection)",
+            short(&w.formula, 80),
+            w.mean,
+            w.search_score,
+            sel.ties_at_top_search,
+            sel.pool,
+            sel.ties_at_top_selection
+        ),
+    );
 }
 
-/// SFT, the acceptance measurement, and checkpoint 0.
-fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaOptimizer)> {
-    let t = Instant::now();
+fn log_results(log: &Log, state: &RunState, table: &results::Table) {
+    log.event(
+        json!({"event": "results", "rows": table.rows.iter().map(|r| {
+            let mut row = serde_json::Map::new();
+            row.insert("row".into(), json!(r.name));
+            for sp in table.tests() {
+                row.insert(sp.into(), json!(r.mean(sp)));
+            }
+            serde_json::Value::Object(row)
+        }).collect::<Vec<_>>(),
+            "elapsed_s": state.elapsed_s}),
+        results::markdown_table(table),
+    );
+}
+
+/// What a new run needs before its first checkpoint, built and checked
+/// before its directory exists: the Meta-Optimizer, its SFT corpus, and the
+/// baselines' sources.
+struct Preflight {
+    meta: MetaOptimizer,
+    data: Vec<Vec<derl::automaton::TokenId>>,
+    stats: CorpusStats,
+    baselines: Vec<(String, String)>,
+    gigpo: Option<String>,
+}
+
+/// Builds the [`Preflight`] of `cfg` (read from `source`), naming the key
+/// and the file when the config cannot work.
+fn preflight(cfg: &RunConfig, source: &Path) -> Result<Preflight> {
     let env = cfg.env()?;
     let domain = env.domain;
-    let mut meta = MetaOptimizer::new(domain, &cfg.meta, stream(cfg.seed, 1))?;
+    let meta = MetaOptimizer::new(domain, &cfg.meta, stream(cfg.seed, 1))?;
     let compiler = corpus::compiler(domain);
     let (data, stats) = corpus::build(
         &meta.automaton,
@@ -496,6 +628,59 @@ fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaO
         cfg.meta.sft_lint_free,
         stream(cfg.seed, 2),
     );
+    if data.is_empty() {
+        bail!(
+            "{}: meta.budget = {}: the SFT corpus is empty: none of the {} formulas drawn{} fits in {} tokens and passes the checker ({} over the budget)\n  help: raise meta.budget (the default is {}) or meta.sft_samples",
+            source.display(),
+            cfg.meta.budget,
+            stats.drawn,
+            if cfg.meta.sft_lint_free {
+                " (lint-free ones only: meta.sft_lint_free)"
+            } else {
+                ""
+            },
+            cfg.meta.budget,
+            stats.over_budget,
+            crate::meta::MetaConfig::default().budget
+        );
+    }
+    let mut baselines = Vec::new();
+    for b in &cfg.final_.baselines {
+        let text = read_baseline(domain, "final.baselines", b)?;
+        let name = b
+            .file_stem()
+            .map_or_else(|| "baseline".into(), |s| s.to_string_lossy().into_owned());
+        baselines.push((name, text));
+    }
+    let gigpo = match &cfg.final_.gigpo {
+        Some(b) => Some(read_baseline(domain, "final.gigpo", b)?),
+        None => None,
+    };
+    Ok(Preflight {
+        meta,
+        data,
+        stats,
+        baselines,
+        gigpo,
+    })
+}
+
+/// SFT, the acceptance measurement, and checkpoint 0.
+fn warm_start(
+    dir: &Path,
+    cfg: &RunConfig,
+    pre: Preflight,
+    log: &Log,
+) -> Result<(RunState, MetaOptimizer)> {
+    let t = Instant::now();
+    let Preflight {
+        mut meta,
+        data,
+        stats,
+        baselines,
+        gigpo,
+    } = pre;
+    let compiler = corpus::compiler(cfg.domain()?);
     let mut rng = ChaCha8Rng::seed_from_u64(stream(cfg.seed, 3));
     let loss = meta.sft(&data, &mut rng)?;
     let checked = 200;
@@ -532,18 +717,6 @@ fn warm_start(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<(RunState, MetaO
             sft.seconds
         ),
     );
-    let mut baselines = Vec::new();
-    for b in &cfg.final_.baselines {
-        let text = read_baseline(domain, "final.baselines", b)?;
-        let name = b
-            .file_stem()
-            .map_or_else(|| "baseline".into(), |s| s.to_string_lossy().into_owned());
-        baselines.push((name, text));
-    }
-    let gigpo = match &cfg.final_.gigpo {
-        Some(b) => Some(read_baseline(domain, "final.gigpo", b)?),
-        None => None,
-    };
     let state = RunState {
         iterations_done: 0,
         sft,
@@ -679,7 +852,9 @@ pub(crate) fn run_with_bars(
     }
     bar.finish_and_clear();
     log.multi.remove(&bar);
-    recs
+    let recs = recs?;
+    failures::require_some_ok(what, &recs)?;
+    Ok(recs)
 }
 
 /// `leaderboard.json`: every trained candidate, best first.

@@ -349,6 +349,7 @@ pub fn write(
     state: &RunState,
     selection: Option<&Selection>,
     t: &Table,
+    failures: &super::failures::Tally,
 ) -> Result<()> {
     let search = super::search::summary(&state.history);
     let mut md = String::from("# DERL run results\n\n");
@@ -366,6 +367,12 @@ pub fn write(
         held_out_validation(cfg),
     ));
     md.push_str(&markdown_table(t));
+    if let Some(d) = failures.describe() {
+        md.push_str(&format!(
+            "\n**Failed inner runs:** {d}. A failed run scores 0 in the search and counts 0 in \
+             this table; `events.jsonl` and each run's `result.json` have the details.\n"
+        ));
+    }
     md.push_str("\n## Rows\n\n");
     for r in &t.rows {
         md.push_str(&format!(
@@ -418,6 +425,7 @@ pub fn write(
             "seed": cfg.seed,
             "elapsed_s": state.elapsed_s,
             "attempts": state.attempts,
+            "failures": failures,
         }),
     )
 }
