@@ -27,6 +27,7 @@ pub mod format;
 pub mod generate;
 pub mod interp;
 pub mod jit;
+pub mod normal;
 pub mod program;
 pub mod resolve;
 pub mod semantics;
