@@ -8,6 +8,13 @@
 //! stream: scores are comparable across the whole run); DERL-pop starts each
 //! iteration's candidates from the previous iteration's best policy (scores
 //! are comparable within an iteration only).
+//!
+//! A formula is identified by its normal form under the run's advantage
+//! estimator ([`invariance`], `derl::normal`): `0.2 * s + 0.1 * m` and
+//! `0.6 * s + 0.3 * m + 1` give the same GRPO advantages, so the second is a
+//! duplicate of the first — its score is reused, not retrained, and it is
+//! left out of the Meta-Optimizer's update (each formula's score counts once
+//! in the outer GRPO, the first time it is earned).
 
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -22,8 +29,11 @@ use serde_json::json;
 use super::config::RunConfig;
 use super::exec::{self, InnerRecord, Job, Status};
 use super::{Best, Log, RunState, checkpoint_name, files, run_with_bars, short, stream};
+use crate::gigpo::{AdvEstimator, Mode};
+use crate::grpo::ScaleRewards;
 use crate::meta::corpus::{self, CheckReport};
 use crate::meta::{MetaOptimizer, MetaUpdateStats, Sample};
+use derl::normal::Invariance;
 
 /// What happened to one candidate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -31,8 +41,9 @@ use crate::meta::{MetaOptimizer, MetaUpdateStats, Sample};
 pub enum Fate {
     /// The checker rejected it: score 0.
     Rejected,
-    /// Same canonical form as an earlier candidate trained from the same
-    /// start, whose runs all finished: its score was reused.
+    /// Same normal form (under the run's estimator) as an earlier candidate
+    /// trained from the same start, whose runs all finished: its score was
+    /// reused, and it is not part of the outer update.
     Duplicate,
     /// Trained (see its inner records' status).
     Trained,
@@ -67,6 +78,11 @@ pub struct Candidate {
     pub sample: Sample,
     /// What the checker said.
     pub report: CheckReport,
+    /// Its normal form's key under the run's estimator (`derl::normal`): the
+    /// identity scores are reused by. Absent in records of older runs, whose
+    /// candidates are then known by their canonical form.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal: Option<String>,
     /// Rejected, duplicate or trained.
     pub fate: Fate,
     /// Its score: the mean of its inner runs' scores (a failed run counts 0;
@@ -287,8 +303,8 @@ pub struct IterationRecord {
     /// Mean of the scores earned in this iteration (trained or rejected
     /// here; duplicates left out).
     pub mean: f64,
-    /// Mean score of the whole group, duplicates included (what the outer
-    /// GRPO step saw).
+    /// Mean of the scores the outer GRPO step saw: the group without its
+    /// duplicates.
     pub group_mean: f64,
     /// Duplicates, distinct and novel formulas, constant operations.
     pub diversity: Diversity,
@@ -300,8 +316,53 @@ pub struct IterationRecord {
     pub seconds: f64,
 }
 
-/// A formula's identity for score reuse: its canonical form and its start.
+/// A formula's identity for score reuse: its normal form and its start.
 type ReuseKey = (String, Start);
+
+/// The reward transforms the run's inner advantage estimator cannot see
+/// (docs/derl-run.md has the proofs): GRPO with group or batch scaling
+/// ignores positive affine maps, without scaling offsets only. GiGPO's
+/// episode level is GRPO's; its step level normalises discounted returns
+/// `gamma^k * R` within anchor groups whose steps lie `k` steps before their
+/// episode's end for different `k`, so an offset `b` becomes `gamma^k * b`
+/// and cancels only with `gamma = 1` (or a step weight of 0); a positive
+/// scale cancels under `mean_std_norm`. An external trainer's estimator is
+/// unknown: nothing is assumed.
+pub fn invariance(cfg: &RunConfig) -> Invariance {
+    if !cfg.inner.command.is_empty() {
+        return Invariance::Exact;
+    }
+    let a = &cfg.inner.algorithm;
+    match a.adv_estimator {
+        AdvEstimator::Grpo => match cfg.inner.grpo.scale_rewards {
+            ScaleRewards::Group | ScaleRewards::Batch => Invariance::Affine,
+            ScaleRewards::None => Invariance::Offset,
+        },
+        AdvEstimator::Gigpo => {
+            let offset_blind = a.gamma == 1.0 || a.gigpo.step_advantage_w == 0.0;
+            match (a.gigpo.mode, offset_blind) {
+                (Mode::MeanStdNorm, true) => Invariance::Affine,
+                (Mode::MeanStdNorm, false) => Invariance::Scale,
+                (Mode::MeanNorm, true) => Invariance::Offset,
+                (Mode::MeanNorm, false) => Invariance::Exact,
+            }
+        }
+    }
+}
+
+/// The key of an accepted formula: its normal form under `inv`.
+fn normal_key(compiler: &derl::Compiler, text: &str, inv: Invariance) -> Option<String> {
+    let compiled = compiler.compile(&derl::SourceFile::new(text, text));
+    compiled
+        .program
+        .as_ref()
+        .map(|p| derl::normal::normal_form(p, inv).key())
+}
+
+/// The identity a candidate's score is reused by.
+fn reuse_form(c: &Candidate) -> Option<&String> {
+    c.normal.as_ref().or(c.report.canonical.as_ref())
+}
 
 /// An earlier scoring that a duplicate may reuse.
 #[derive(Debug, Clone)]
@@ -319,7 +380,7 @@ fn reusable(history: &[IterationRecord]) -> HashMap<ReuseKey, Scored> {
     for h in history {
         for c in &h.candidates {
             if c.finished_ok()
-                && let Some(k) = &c.report.canonical
+                && let Some(k) = reuse_form(c)
             {
                 seen.entry((k.clone(), c.start.clone())).or_insert(Scored {
                     at: (h.iteration, c.index),
@@ -395,6 +456,17 @@ pub fn summary(history: &[IterationRecord]) -> SearchSummary {
     }
 }
 
+/// What the outer GRPO step learns from: every candidate but the duplicates
+/// (whose score was earned by another candidate, here or earlier, and counts
+/// there), so one formula's noisy score never weighs twice.
+fn update_batch(group: &[Candidate]) -> (Vec<Sample>, Vec<f64>) {
+    group
+        .iter()
+        .filter(|c| c.fate != Fate::Duplicate)
+        .map(|c| (c.sample.clone(), c.score))
+        .unzip()
+}
+
 /// Best and mean of the scores earned in `group` (trained or rejected here).
 fn fresh_stats(group: &[Candidate]) -> (f64, f64) {
     let fresh: Vec<f64> = group
@@ -429,6 +501,7 @@ pub(super) fn iteration(
         _ => Start::Initial,
     };
     let seeds = search_seeds(cfg);
+    let inv = invariance(cfg);
     let seen = reusable(&state.history);
     let it_dir = format!("{}/{}", files::ITERATIONS, checkpoint_name(it));
     let mut cands = Vec::with_capacity(samples.len());
@@ -439,10 +512,14 @@ pub(super) fn iteration(
     let mut in_group: HashMap<String, usize> = HashMap::new();
     for (i, s) in samples.into_iter().enumerate() {
         let (report, reward) = corpus::check_formula(&compiler, &s.text, &s.text);
+        let normal = reward
+            .as_ref()
+            .and_then(|_| normal_key(&compiler, &s.text, inv));
         let mut c = Candidate {
             index: i,
             sample: s,
             report,
+            normal,
             fate: Fate::Rejected,
             score: 0.0,
             duplicate_of: None,
@@ -451,7 +528,7 @@ pub(super) fn iteration(
             runs: Vec::new(),
             dir: None,
         };
-        if let (Some(reward), Some(key)) = (reward, c.report.canonical.clone()) {
+        if let (Some(reward), Some(key)) = (reward, reuse_form(&c).cloned()) {
             if let Some(prev) = seen.get(&(key.clone(), start.clone())) {
                 c.fate = Fate::Duplicate;
                 c.score = prev.score;
@@ -541,12 +618,15 @@ pub(super) fn iteration(
     if dups > 0 {
         log.event(
             json!({"event": "dedupe", "iteration": it, "reused_scores": dups}),
-            format!("  {dups} candidate(s) share a canonical form and a start with an earlier one: score reused, not retrained"),
+            format!("  {dups} candidate(s) share a normal form ({}) and a start with an earlier one: score reused, not retrained, left out of the update", inv.name()),
         );
     }
-    let scores: Vec<f64> = cands.iter().map(|c| c.score).collect();
-    let samples: Vec<Sample> = cands.iter().map(|c| c.sample.clone()).collect();
-    let update = meta.update(&samples, &scores)?;
+    let (samples, scores) = update_batch(&cands);
+    let update = if samples.is_empty() {
+        MetaUpdateStats::default()
+    } else {
+        meta.update(&samples, &scores)?
+    };
 
     // The iteration's best finished candidate (first on ties).
     let ok: Vec<&Candidate> = cands.iter().filter(|c| c.finished_ok()).collect();
@@ -633,6 +713,7 @@ mod tests {
                 text: canonical.into(),
                 logp: 0.0,
             },
+            normal: None,
             report: CheckReport {
                 accepted: true,
                 canonical: Some(canonical.into()),
@@ -715,6 +796,78 @@ mod tests {
         let earlier: HashSet<String> = ["old".to_string(), "y".to_string()].into();
         let d = diversity(&group, &earlier);
         assert_eq!((d.duplicates, d.distinct, d.novel), (1, 3, 1));
+    }
+
+    /// The estimator decides which transforms are invisible.
+    #[test]
+    fn the_invariance_follows_the_inner_estimator() {
+        let mut cfg = RunConfig::default();
+        assert_eq!(invariance(&cfg), Invariance::Affine);
+        cfg.inner.grpo.scale_rewards = ScaleRewards::Batch;
+        assert_eq!(invariance(&cfg), Invariance::Affine);
+        cfg.inner.grpo.scale_rewards = ScaleRewards::None;
+        assert_eq!(invariance(&cfg), Invariance::Offset);
+        cfg.inner.algorithm.adv_estimator = AdvEstimator::Gigpo;
+        // Default GiGPO: mean_std_norm, gamma 0.95 — a discounted offset shows.
+        assert_eq!(invariance(&cfg), Invariance::Scale);
+        cfg.inner.algorithm.gamma = 1.0;
+        assert_eq!(invariance(&cfg), Invariance::Affine);
+        cfg.inner.algorithm.gigpo.mode = Mode::MeanNorm;
+        assert_eq!(invariance(&cfg), Invariance::Offset);
+        cfg.inner.algorithm.gamma = 0.9;
+        assert_eq!(invariance(&cfg), Invariance::Exact);
+        cfg.inner.algorithm.gigpo.step_advantage_w = 0.0;
+        assert_eq!(invariance(&cfg), Invariance::Offset);
+        let mut ext = RunConfig::default();
+        ext.inner.command = vec!["python3".into(), "t.py".into()];
+        assert_eq!(invariance(&ext), Invariance::Exact);
+    }
+
+    /// Formulas a positive affine map apart share a key under group scaling;
+    /// the key is what `reusable` files scores under.
+    #[test]
+    fn reuse_is_by_normal_form() {
+        let compiler = corpus::compiler("household");
+        let key = |t: &str, inv| normal_key(&compiler, t, inv).unwrap();
+        let a = key(
+            "0.2 * mean(subgoal, all) + 0.1 * success",
+            Invariance::Affine,
+        );
+        let b = key(
+            "0.6 * mean(subgoal, all) + 0.3 * success + 1",
+            Invariance::Affine,
+        );
+        assert_eq!(a, b);
+        let c = key(
+            "0.6 * mean(subgoal, all) + 0.3 * success + 1",
+            Invariance::Offset,
+        );
+        assert_ne!(a, c);
+        let mut first = cand(0, "x", Fate::Trained, 0.6, Start::Initial);
+        first.normal = Some(a.clone());
+        let seen = reusable(&[record(1, vec![first])]);
+        assert_eq!(seen[&(b, Start::Initial)].at, (1, 0));
+        // An older record without a normal form is known by its canonical form.
+        assert_eq!(
+            reuse_form(&cand(1, "y", Fate::Trained, 0.1, Start::Initial)).unwrap(),
+            "y"
+        );
+    }
+
+    /// A duplicate's copy of a score is not fed to the outer update again.
+    #[test]
+    fn duplicates_are_left_out_of_the_update() {
+        let mut dup = cand(2, "a", Fate::Duplicate, 0.7, Start::Initial);
+        dup.duplicate_of = Some((1, 0));
+        let group = vec![
+            cand(0, "a", Fate::Trained, 0.7, Start::Initial),
+            cand(1, "r", Fate::Rejected, 0.0, Start::Initial),
+            dup,
+        ];
+        let (samples, scores) = update_batch(&group);
+        assert_eq!(scores, [0.7, 0.0]);
+        assert_eq!(samples.len(), 2);
+        assert_eq!(samples[1].text, "r");
     }
 
     #[test]
