@@ -140,8 +140,12 @@ pub struct FinalConfig {
     pub enabled: bool,
     /// Seeds per row (the paper's protocol wants at least 3).
     pub seeds: usize,
-    /// First seed; row seeds are `first_seed .. first_seed + seeds`.
-    pub first_seed: u64,
+    /// Fixes the final seeds: `first_seed .. first_seed + seeds` in every
+    /// outer seed. Absent (the default), they follow the run's seed (see
+    /// [`RunConfig::final_seeds`]), so the runs of several outer seeds are
+    /// distinct runs of every row.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_seed: Option<u64>,
     /// The longer budget: `grpo.max_steps` of each final run (0 = twice the inner one).
     pub max_steps: usize,
     /// Tasks per test split (L0, L1, L2).
@@ -158,12 +162,15 @@ pub struct FinalConfig {
     pub gigpo: Option<PathBuf>,
 }
 
+/// The first final seed of outer seed 0 (see [`RunConfig::final_seeds`]).
+pub const FINAL_SEED_BASE: u64 = 1000;
+
 impl Default for FinalConfig {
     fn default() -> Self {
         FinalConfig {
             enabled: true,
             seeds: 3,
-            first_seed: 1000,
+            first_seed: None,
             max_steps: 0,
             test_tasks: 200,
             time_limit_s: 0.0,
@@ -296,6 +303,20 @@ impl RunConfig {
         Ok(self.env()?.domain)
     }
 
+    /// The final protocol's seeds: `final.first_seed ..` when the config
+    /// fixes them; else `final.seeds` seeds of the run's (outer) seed `s`,
+    /// `1000 + seeds * s ..` — outer seed 0 keeps the 1000, 1001, 1002 of
+    /// the fixed protocol before, and outer seeds 0..4 get fifteen distinct
+    /// seeds. Every row of one run shares them (its comparisons are paired).
+    pub fn final_seeds(&self) -> Vec<u64> {
+        let n = self.final_.seeds as u64;
+        let first = self
+            .final_
+            .first_seed
+            .unwrap_or_else(|| FINAL_SEED_BASE.wrapping_add(n.wrapping_mul(self.seed)));
+        (0..n).map(|k| first.wrapping_add(k)).collect()
+    }
+
     /// Inner runs at once.
     pub fn workers(&self) -> usize {
         if self.outer.workers > 0 {
@@ -353,5 +374,30 @@ mod tests {
         .unwrap();
         assert!(c.validate().is_ok());
         assert_eq!(toml::from_str::<RunConfig>(&c.to_toml()).unwrap(), c);
+    }
+
+    /// Five outer seeds give fifteen distinct final runs per row; a config
+    /// that fixes `final.first_seed` keeps one set in every outer seed (and
+    /// writes it back into the run directory's config).
+    #[test]
+    fn final_seeds_follow_the_outer_seed_unless_fixed() {
+        let mut seeds = std::collections::BTreeSet::new();
+        for s in 0..5 {
+            let c = RunConfig {
+                seed: s,
+                ..RunConfig::default()
+            };
+            let f = c.final_seeds();
+            assert_eq!(f.len(), 3);
+            seeds.extend(f);
+        }
+        assert_eq!(seeds.len(), 15);
+        assert_eq!(RunConfig::default().final_seeds(), [1000, 1001, 1002]);
+        let c: RunConfig = toml::from_str("seed = 3\n[final]\nfirst_seed = 1000\n").unwrap();
+        assert_eq!(c.final_seeds(), [1000, 1001, 1002]);
+        assert!(c.to_toml().contains("first_seed = 1000"), "{}", c.to_toml());
+        let c: RunConfig = toml::from_str("seed = 3\n[final]\nseeds = 2\n").unwrap();
+        assert_eq!(c.final_seeds(), [1006, 1007]);
+        assert!(!c.to_toml().contains("first_seed"));
     }
 }

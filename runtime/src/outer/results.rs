@@ -139,7 +139,7 @@ pub fn final_protocol(
     } else {
         2 * cfg.inner.grpo.max_steps
     };
-    let seeds: Vec<u64> = (0..f.seeds as u64).map(|k| f.first_seed + k).collect();
+    let seeds = cfg.final_seeds();
     let mut rows: Vec<RowPlan> = Vec::new();
     let env = crate::env::info(&cfg.inner.env.name).map_err(anyhow::Error::msg)?;
     let domain = env.domain;
