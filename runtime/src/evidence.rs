@@ -15,6 +15,11 @@
 //! asked for, and a cluster bootstrap that resamples whole outer seeds — the
 //! final seeds of one outer seed share its searched formula, so this one is
 //! the wider and more honest about the search's own variance.
+//!
+//! Beside mean ± std, the section reports rliable's few-run metrics
+//! ([`rliable`]): each row's interquartile mean and the probability of
+//! improvement of each searched row over each baseline, with stratified
+//! bootstrap intervals (the splits are the strata).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -24,6 +29,8 @@ use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
 use crate::stats::{self, Bootstrap, Interval};
+
+pub mod rliable;
 
 /// The table's first column: the held-out validation slice; the test splits
 /// of the runs' environment follow (e.g. L0, L1, L2, or test-gsm, test-math),
@@ -459,6 +466,7 @@ pub fn markdown(e: &Evidence, target: &str, boot: &Bootstrap) -> String {
         let failed = cells.iter().filter(|c| !c.ok).count();
         let _ = writeln!(md, " {} | {failed} |", cells.len());
     }
+    md.push_str(&rliable_markdown(e, &names, target, boot));
 
     let diffs: Vec<Difference> = DIFFERENCES
         .iter()
@@ -499,6 +507,116 @@ pub fn markdown(e: &Evidence, target: &str, boot: &Bootstrap) -> String {
     md.push_str(&per_seed_markdown(e, &names, &outer, target));
     md.push_str(&search_markdown(e));
     md.push_str(&runs_markdown(e));
+    md
+}
+
+/// A row's runs as rliable's tasks: per split `i` of `splits`, the values
+/// of the cells the table counts.
+fn tasks_of(e: &Evidence, name: &str, splits: &[usize]) -> Vec<Vec<f64>> {
+    let cells = distinct_cells(e, name);
+    splits
+        .iter()
+        .map(|&i| cells.iter().map(|c| c.success[i]).collect())
+        .collect()
+}
+
+fn pct_interval(x: f64, i: Option<Interval>) -> String {
+    match i {
+        Some(i) => format!("{} [{}, {}]", pct(x), pct(i.lo), pct(i.hi)),
+        None => pct(x),
+    }
+}
+
+fn prob_interval(x: f64, i: Option<Interval>) -> String {
+    match i {
+        Some(i) => format!("{x:.2} [{:.2}, {:.2}]", i.lo, i.hi),
+        None => format!("{x:.2}"),
+    }
+}
+
+/// rliable's metrics: every row's IQM per split and over the test splits,
+/// and the probability of improvement of each searched row over each other
+/// row, on `target` and over the test splits; stratified bootstrap intervals.
+fn rliable_markdown(e: &Evidence, names: &[&str], target: &str, boot: &Bootstrap) -> String {
+    let tests: Vec<usize> = (0..e.splits.len())
+        .filter(|&i| e.splits[i] != VALIDATION)
+        .collect();
+    let mut md = format!(
+        "\nInterquartile mean (IQM: the mean of the middle half of a row's runs) in %, and \
+         probability of improvement (PoI: the chance that a run of the row beats a run of the \
+         baseline, ties counting half), as rliable defines them (Agarwal et al. 2021), with \
+         {:.0}% stratified-bootstrap percentile intervals ({} resamples, seed {}): the runs \
+         are a row's cells as counted above, the strata the splits; *test splits* pools \
+         {} as tasks.\n\n| reward | {} | test splits |\n|---|{}---|\n",
+        100.0 * boot.level,
+        boot.resamples,
+        boot.seed,
+        tests
+            .iter()
+            .map(|&i| e.splits[i].as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        e.splits.join(" | "),
+        "---|".repeat(e.splits.len())
+    );
+    let all: Vec<usize> = (0..e.splits.len()).collect();
+    for name in names {
+        let tasks = tasks_of(e, name, &all);
+        let _ = write!(md, "| {name} |");
+        for t in &tasks {
+            let one = std::slice::from_ref(t);
+            let _ = write!(
+                md,
+                " {} |",
+                pct_interval(
+                    rliable::iqm(one),
+                    rliable::interval(boot, one, rliable::iqm)
+                )
+            );
+        }
+        let pooled = tasks_of(e, name, &tests);
+        let _ = writeln!(
+            md,
+            " {} |",
+            pct_interval(
+                rliable::iqm(&pooled),
+                rliable::interval(boot, &pooled, rliable::iqm)
+            )
+        );
+    }
+    let searched: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| e.runs.iter().any(|r| r.search == *n))
+        .collect();
+    let baselines: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| !searched.contains(n))
+        .collect();
+    let Some(ti) = e.split_index(target) else {
+        return md;
+    };
+    if searched.is_empty() || baselines.is_empty() {
+        return md;
+    }
+    let _ = writeln!(
+        md,
+        "\n| PoI | on {target} | over the test splits |\n|---|---|---|"
+    );
+    let poi = rliable::probability_of_improvement;
+    for a in &searched {
+        for b in &baselines {
+            let (xa, xb) = (tasks_of(e, a, &[ti]), tasks_of(e, b, &[ti]));
+            let (pa, pb) = (tasks_of(e, a, &tests), tasks_of(e, b, &tests));
+            let _ = writeln!(
+                md,
+                "| P({a} > {b}) | {} | {} |",
+                prob_interval(poi(&xa, &xb), rliable::interval2(boot, &xa, &xb, poi)),
+                prob_interval(poi(&pa, &pb), rliable::interval2(boot, &pa, &pb, poi)),
+            );
+        }
+    }
     md
 }
 
@@ -925,6 +1043,46 @@ mod tests {
             md.contains("| 1 | DERL-pop | 96 | 80 | 78 | 19% | 0% | 70 | 2 | 1 | 0.800 | outcome 0.250, avg 0.500 |"),
             "{md}"
         );
+        std::fs::remove_dir_all(root).unwrap();
+    }
+
+    /// rliable's IQM and probability of improvement, by hand on the fixture.
+    #[test]
+    fn the_section_holds_iqm_and_probability_of_improvement() {
+        let (root, dirs) = fixture();
+        let e = Evidence::load(&dirs).unwrap();
+        let boot = Bootstrap {
+            resamples: 2000,
+            ..Bootstrap::default()
+        };
+        let md = markdown(&e, "L2", &boot);
+        // outcome L2 0, 0.1, 0.5, 0.6: one cut each side -> IQM 30.0; every
+        // other split is 0.5 in every run: a point interval.
+        assert!(
+            md.contains(
+                "| outcome | 50.0 [50.0, 50.0] | 50.0 [50.0, 50.0] | 50.0 [50.0, 50.0] | 30.0 ["
+            ),
+            "{md}"
+        );
+        // DERL L2 0.6, 0.8, 0.9, 1.0 -> 85.0; pooled with L0 and L1 (eight
+        // values of 0.5 and these four: cut 3 each side) -> 50.0.
+        assert!(
+            md.contains(
+                "| DERL | 50.0 [50.0, 50.0] | 50.0 [50.0, 50.0] | 50.0 [50.0, 50.0] | 85.0 ["
+            ),
+            "{md}"
+        );
+        // P(DERL > outcome) on L2: 0.9, 1.0, 0.8 beat all four outcome runs,
+        // 0.6 beats three and ties one: 15.5 / 16. Over L0, L1, L2: the two
+        // tied splits give 0.5 each, so (0.5 + 0.5 + 0.96875) / 3.
+        assert!(md.contains("| P(DERL > outcome) | 0.97 ["), "{md}");
+        assert!(md.contains("] | 0.66 ["), "{md}");
+        assert!(md.contains("| P(DERL-pop > avg) |"), "{md}");
+        assert!(
+            !md.contains("P(avg >"),
+            "only searched rows over baselines: {md}"
+        );
+        assert_eq!(md, markdown(&e, "L2", &boot), "deterministic from its seed");
         std::fs::remove_dir_all(root).unwrap();
     }
 
