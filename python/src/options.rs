@@ -116,17 +116,21 @@ pub struct ReadError {
 
 /// Reads a source file as `derlc` does: a UTF-8 byte-order mark is skipped;
 /// a file that is not UTF-8 is refused with the position of its first bad
-/// byte. (Decoded here rather than through `SourceFile::from_bytes`, so that
-/// the position does not depend on that function's error type.)
+/// byte, in the words `derlc` uses. (Decoded here, not through the compiler
+/// crate's reader, so that this does not depend on that reader's error type
+/// while it changes; the two agree on line, column and offset.)
 pub fn read_source(path: &Path) -> Result<SourceFile, ReadError> {
     let shown = path.display().to_string();
     let mut bytes = std::fs::read(path).map_err(|e| ReadError {
         message: format!("{shown}: {e}"),
         at: None,
     })?;
-    if bytes.starts_with(b"\xEF\xBB\xBF") {
+    let bom = if bytes.starts_with(b"\xEF\xBB\xBF") {
         bytes.drain(..3);
-    }
+        3
+    } else {
+        0
+    };
     match String::from_utf8(bytes) {
         Ok(text) => Ok(SourceFile::new(shown, text)),
         Err(e) => {
@@ -135,9 +139,10 @@ pub fn read_source(path: &Path) -> Result<SourceFile, ReadError> {
             let (line, column) = position(&bytes[..valid]);
             Err(ReadError {
                 message: format!(
-                    "{shown}:{line}:{column}: not UTF-8 text (byte 0x{:02x} at offset {valid}); \
+                    "{shown}:{line}:{column}: not UTF-8 text (byte 0x{:02x} at offset {}); \
                      save the file as UTF-8",
-                    bytes[valid]
+                    bytes[valid],
+                    valid + bom
                 ),
                 at: Some((line, column)),
             })

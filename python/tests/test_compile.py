@@ -122,6 +122,11 @@ def test_check_raises_only_for_unreadable_files(tmp_path: Path) -> None:
         derl.check(bad)
     assert (e.value.path, e.value.line, e.value.column) == (str(bad), 2, 13)
     assert isinstance(e.value, OSError) and isinstance(e.value, derl.DerlError)
+    # A byte-order mark is skipped, but counts in the offset into the file.
+    bom = tmp_path / "bom.drl"
+    bom.write_bytes(b"\xef\xbb\xbfab\xff")
+    with pytest.raises(derl.FileError, match=r"bom\.drl:1:3: .*byte 0xff at offset 5\)"):
+        derl.check(bom)
     # A formula given as a path is read the same way by the trainer adapters.
     with pytest.raises(derl.FileError, match=":2:13: not UTF-8"):
         derl.trl.reward_function(bad, primitives={})
