@@ -7,6 +7,7 @@ character codes)."""
 from __future__ import annotations
 
 import asyncio
+import copy
 import os
 import pickle
 import sys
@@ -56,7 +57,7 @@ def verl_config(root: Path) -> Iterator[DictConfig]:
 
 
 def with_reward_file(config: DictConfig, path: Path, **reward_kwargs: Any) -> DictConfig:
-    c = config.copy()
+    c = copy.deepcopy(config)
     c.reward.custom_reward_function.path = str(path)
     c.reward.custom_reward_function.reward_kwargs = reward_kwargs
     return c
@@ -129,7 +130,7 @@ def test_verl_loads_the_example_and_gets_its_dict_form(verl_config: DictConfig) 
 def test_the_old_top_level_key_is_not_read_by_verl(verl_config: DictConfig, root: Path) -> None:
     # What docs/python.md once said to set: verl 0.9's loader never looks
     # there, and main_ppo does not migrate it, so the formula would be unused.
-    old = verl_config.copy()
+    old = copy.deepcopy(verl_config)
     old.reward.custom_reward_function.path = None
     old.custom_reward_function.path = str(root / "examples" / "verl" / "derl_reward.py")
     old.custom_reward_function.name = "compute_score"
