@@ -106,6 +106,54 @@ impl NormalForm {
     pub fn key(&self) -> String {
         format!("{}: {}", self.invariance.name(), self.text)
     }
+
+    /// The normal form as a reward file that compiles as `program`'s did
+    /// under the domain `implied` (`--domain`): a `use` line for every other
+    /// domain its names come from, the file's own declarations, then the
+    /// formula (a bare expression when nothing needs declaring). A file that
+    /// declares its own names and uses a domain keeps the domain's horizon.
+    pub fn source(&self, program: &Program, implied: Option<&str>) -> String {
+        let mut head = String::new();
+        let mut used: Vec<&str> = Vec::new();
+        let domains = program
+            .primitives()
+            .iter()
+            .map(|p| p.domain.as_deref())
+            .chain(program.signals().iter().map(|s| s.domain.as_deref()));
+        for d in domains.flatten() {
+            if Some(d) != implied && !used.contains(&d) {
+                used.push(d);
+                let _ = writeln!(head, "use {d};");
+            }
+        }
+        let mut local = false;
+        for p in program.primitives().iter().filter(|p| p.domain.is_none()) {
+            local = true;
+            let outcome = if p.outcome { "outcome " } else { "" };
+            let (lo, hi) = (p.range.lo, p.range.hi);
+            let _ = writeln!(head, "{outcome}primitive {}: [{lo:?}, {hi:?}];", p.name);
+        }
+        for s in program.signals().iter().filter(|s| s.domain.is_none()) {
+            local = true;
+            let (lo, hi) = (s.range.lo, s.range.hi);
+            let _ = writeln!(head, "signal {}: [{lo:?}, {hi:?}];", s.name);
+        }
+        if let Some(h) = program.horizon()
+            && local
+            && used.is_empty()
+            && implied.is_none()
+        {
+            let _ = writeln!(head, "horizon {h};");
+        }
+        if head.is_empty() {
+            return self.text.clone();
+        }
+        if self.text.ends_with(';') {
+            format!("{head}\n{}", self.text)
+        } else {
+            format!("{head}\nreward {};", self.text)
+        }
+    }
 }
 
 /// The normal form of `program` modulo `invariance`.
@@ -894,6 +942,29 @@ mod tests {
         let again = normal_form(&program(&n.text, "household"), Invariance::Affine);
         assert_eq!(again.text, n.text);
         assert_eq!((again.scale, again.offset), (1.0, 0.0));
+    }
+
+    /// A file with its own `use` and declarations prints as a file that
+    /// compiles alone; under `--domain` the bare expression suffices.
+    #[test]
+    fn the_source_compiles_as_the_original_did() {
+        let bare = program("0.5 * success + 2", "household");
+        let n = normal_form(&bare, Invariance::Affine);
+        assert_eq!(n.source(&bare, Some("household")), "success");
+        assert_eq!(n.source(&bare, None), "use household;\n\nreward success;");
+        let text = "horizon 5;\noutcome primitive ok: [0, 1];\nsignal s: [-1, 2];\n\
+                    reward 3 * sum(s, all) + ok;";
+        let c = compile(&SourceFile::new("own.drl", text), &Options::default());
+        let own = c.program.expect("a reward");
+        let n = normal_form(&own, Invariance::Affine);
+        let src = n.source(&own, None);
+        assert_eq!(
+            src,
+            "outcome primitive ok: [0.0, 1.0];\nsignal s: [-1.0, 2.0];\nhorizon 5;\n\n\
+             reward 0.3333333333 * ok + sum(s, all);"
+        );
+        let again = compile(&SourceFile::new("n.drl", &src), &Options::default());
+        assert!(!again.has_errors(), "{src}: {:?}", again.diagnostics);
     }
 
     #[test]
