@@ -84,6 +84,9 @@ def test_every_inner_run_is_the_trainers_and_scored_from_its_result(reference: P
 
 # A trainer that fails in a different way on each of its first four calls,
 # then trains: `derl run` must score those 0 and go on.
+# Fails every other call, four ways; trains otherwise. A phase where every
+# inner run failed would stop the run, so the failures alternate with runs
+# that train.
 FLAKY = """
 import os, pathlib, sys, time
 counter = pathlib.Path(sys.argv[1])
@@ -92,13 +95,13 @@ counter.write_text(str(n + 1))
 if n == 0:
     sys.stderr.write("Traceback: CUDA out of memory\\n")
     sys.exit(3)
-if n == 1:
+if n == 2:
     print("trained, but forgot the result", file=sys.stderr)
     sys.exit(0)
-if n == 2:
+if n == 4:
     pathlib.Path(os.environ["DERL_RESULT"]).write_text('{"validation": "high"}')
     sys.exit(0)
-if n == 3:
+if n == 6:
     print("thinking", file=sys.stderr, flush=True)
     time.sleep(600)
 os.execvp(sys.executable, [sys.executable, "toy_trainer.py"])
@@ -115,19 +118,22 @@ def test_failures_score_zero_with_the_stderr_tail_and_the_run_goes_on(
         "inner": {"command": [sys.executable, str(flaky), str(tmp_path / "calls")]},
     }
     cfg = shrunk(EXTERNAL / "run.toml", merge(SMALL, over), tmp_path / "run.toml")
-    derl_run(derl_bin, cfg, tmp_path / "run")
+    p = derl_run(derl_bin, cfg, tmp_path / "run")
     inner = [e for e in events(tmp_path / "run") if e["event"] == "inner"]
-    first = inner[:4]
-    assert [e["status"] for e in first] == ["failed", "failed", "failed", "timed_out"], first
-    assert all(e["score"] == 0 for e in first)
-    reasons = [e["reason"] for e in first]
+    failed = [e for e in inner if e["status"] != "ok"]
+    assert [e["status"] for e in failed] == ["failed", "failed", "failed", "timed_out"], inner
+    assert all(e["score"] == 0 for e in failed)
+    reasons = [e["reason"] for e in failed]
     assert "exited with status 3" in reasons[0] and "CUDA out of memory" in reasons[0]
     assert "wrote no score.json" in reasons[1] and "forgot the result" in reasons[1]
     assert "not a trainer result" in reasons[2] and "invalid type" in reasons[2]
     assert "wall-time limit of 5.0 s" in reasons[3] and "thinking" in reasons[3]
-    # The run went on: later runs trained, and the final table exists.
+    # The run went on: later runs trained, and the final table exists; it
+    # says how many failed, on stderr and in results.md.
     assert any(e["status"] == "ok" for e in inner[4:])
     assert (tmp_path / "run" / "results.json").exists()
+    assert "4 of " in p.stderr and "(failed: 3, timed_out: 1)" in p.stderr, p.stderr
+    assert "**Failed inner runs:** 4 of " in (tmp_path / "run" / "results.md").read_text()
 
 
 # Hangs on its third call (after telling the test so), trains otherwise.

@@ -21,6 +21,7 @@
 //! - [`ray`]: the Ray executor's driver protocol;
 //! - [`failures`]: failed inner runs counted; a phase that only failed stops the run;
 //! - [`fsx`]: atomic writes;
+//! - [`race`]: the search's statistics: entries on common blocks, paired elimination, elitism;
 //! - [`results`]: the final table;
 //! - [`plots`]: PNG plots.
 
@@ -31,6 +32,7 @@ pub mod external;
 pub mod failures;
 pub mod fsx;
 pub mod plots;
+pub mod race;
 pub mod ray;
 pub mod results;
 pub mod search;
