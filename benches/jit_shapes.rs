@@ -8,6 +8,12 @@
 //! Run: `cargo bench -p derl --bench jit_shapes`. `F=<formula>` (household
 //! domain) replaces the 12-term formula; `N=<batch>` the batch sizes (default
 //! 512, in cache, and 4 096).
+//!
+//! It ends with the safe path against the raw one (issue 25): `Scorer::score`
+//! (block-wise validation) and `score_unvalidated`, timed in turn, on the
+//! paper formula and the 12-term formula at 4 096 and 1 000 000 rows; the
+//! ratio of their best rounds is the cost of validation. `SAFE_ONLY=1` runs
+//! only that part.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -61,6 +67,120 @@ fn compile_us(p: &Program, options: JitOptions) -> f64 {
 }
 
 fn main() {
+    if std::env::var_os("SAFE_ONLY").is_none() {
+        shapes();
+    }
+    safe_path();
+}
+
+const PAPER: &str = "0.4 * g1 + 0.3 * g2 + 0.2 * g3 + 0.1 * g4";
+
+/// `n` in-range trajectories of 50 steps (none for a formula without
+/// signals). Signals 2 and 3 share the storage of 0 and 1, as in
+/// `benches/jit.rs`, to halve the memory of the 10⁶-row batch.
+struct Columns {
+    prims: Vec<Vec<f64>>,
+    offsets: Vec<u32>,
+    sigs: Vec<Vec<f64>>,
+}
+
+impl Columns {
+    fn new(rng: &mut Rng, p: &Program, n: usize) -> Columns {
+        let steps = if p.signals().is_empty() { 0 } else { 50 };
+        let col = |rng: &mut Rng, len: usize, r: derl::program::ValueRange| -> Vec<f64> {
+            (0..len).map(|_| value_in(rng, r.lo, r.hi)).collect()
+        };
+        let prims = p
+            .primitives()
+            .iter()
+            .map(|c| col(rng, n, c.range))
+            .collect();
+        let sigs = p
+            .signals()
+            .iter()
+            .take(2)
+            .map(|c| col(rng, n * steps, c.range))
+            .collect();
+        Columns {
+            prims,
+            offsets: (0..=n as u32).map(|i| i * steps as u32).collect(),
+            sigs,
+        }
+    }
+
+    fn view(&self, p: &Program) -> derl::BatchView<'_> {
+        let sigs = (0..p.signals().len())
+            .map(|k| self.sigs[k % 2].as_slice())
+            .collect();
+        derl::BatchView::new(
+            self.offsets.len() - 1,
+            self.prims.iter().map(Vec::as_slice).collect(),
+            &self.offsets,
+            sigs,
+        )
+        .expect("well-shaped")
+    }
+}
+
+/// `Scorer::score` against `score_unvalidated`, interleaved, best round each.
+fn safe_path() {
+    let mut rng = Rng::new(2);
+    for (name, domain, text) in [
+        ("paper", "paper_math", PAPER),
+        ("twelve", "household", TWELVE),
+    ] {
+        let p = Compiler::new(Options {
+            domain: Some(domain.into()),
+            ..Default::default()
+        })
+        .compile(&SourceFile::new("safe.drl", text))
+        .program
+        .expect("the formula compiles");
+        let s = Scorer::compile(&p).expect("compiles");
+        for n in [4096, 1_000_000] {
+            let cols = Columns::new(&mut rng, &p, n);
+            let view = cols.view(&p);
+            let (mut raw, mut safe) = (vec![0.0; n], vec![1.0; n]);
+            s.score_unvalidated(&view, &mut raw).expect("shape");
+            s.score(&view, &mut safe).expect("in range");
+            assert!(
+                raw.iter()
+                    .zip(&safe)
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+            );
+            // About 2 ms per timing, whatever the batch.
+            let reps = (2_000_000 / (n * if p.signals().is_empty() { 1 } else { 200 })).max(1);
+            let rounds = if n * reps > 100_000 && !p.signals().is_empty() {
+                7
+            } else {
+                ROUNDS
+            };
+            let mut best = [f64::INFINITY; 2];
+            for _ in 0..rounds {
+                for (k, best) in best.iter_mut().enumerate() {
+                    let t = Instant::now();
+                    for _ in 0..reps {
+                        if k == 0 {
+                            s.score_unvalidated(black_box(&view), &mut raw)
+                                .expect("shape");
+                        } else {
+                            s.score(black_box(&view), &mut safe).expect("in range");
+                        }
+                    }
+                    *best = best.min(t.elapsed().as_nanos() as f64 / (reps * n) as f64);
+                }
+            }
+            println!(
+                "safe path, {name} {n:>7}: score_unvalidated {:.3} ns | score {:.3} ns | ratio {:.3}",
+                best[0],
+                best[1],
+                best[1] / best[0]
+            );
+        }
+    }
+}
+
+fn shapes() {
     let compiler = Compiler::new(Options {
         domain: Some("household".into()),
         ..Default::default()

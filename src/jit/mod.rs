@@ -44,7 +44,7 @@ use thiserror::Error;
 
 use crate::batch::BatchView;
 use crate::program::Program;
-use crate::validate::{ScoreError, validate, validate_shape};
+use crate::validate::{ScoreError, blocks, rows_valid, validate, validate_shape};
 
 pub use libm::{derl_exp, derl_log, derl_pow, derl_sigmoid, derl_tanh};
 
@@ -259,10 +259,50 @@ impl Scorer {
     /// Scores every trajectory of `batch` into `out` after validating it
     /// exactly as the interpreter does (shape, finiteness, declared ranges,
     /// horizon), so the checker's guarantees hold for every result.
+    ///
+    /// Scoring and validation alternate by blocks of rows
+    /// ([`crate::validate::blocks`], tens of KiB each): the native code
+    /// scores a block, reading its values from memory while it computes,
+    /// exactly as [`Scorer::score_unvalidated`] does, and the block is then
+    /// validated while those values are still in cache, so a batch is read
+    /// from memory once. (Scoring a value before validating it is safe:
+    /// memory safety depends only on the shape, checked first.) When a block
+    /// fails, the error is the one [`validate`] reports for the whole batch
+    /// (the first bad value in its order: primitives column by column, then
+    /// the horizon, then signals), and every slot of `out` is NaN, so no
+    /// result of a batch that failed can be taken for a score.
     pub fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), ScoreError> {
-        validate(&self.inner.program, batch, out)?;
-        self.run(batch, out);
-        Ok(())
+        let program = &self.inner.program;
+        validate_shape(program, batch, out)?;
+        let mut prims = ColumnPtrs::new(batch.primitives());
+        with_ptrs(batch.signals(), |sigs| {
+            for rows in blocks(program, batch) {
+                // SAFETY: as in `run`, for the rows `rows` only: `blocks`
+                // yields ranges inside `0..len`, so the shifted primitive
+                // pointers have `rows.len()` values each, the shifted
+                // offsets `rows.len() + 1` entries (still absolute indices
+                // into the signal columns, whose pointers are not shifted),
+                // and `out[rows]` is exclusively ours.
+                unsafe {
+                    (self.inner.func)(
+                        prims.shifted(rows.start),
+                        sigs,
+                        batch.step_offsets().as_ptr().add(rows.start),
+                        out.as_mut_ptr().add(rows.start),
+                        rows.len() as u64,
+                    )
+                }
+                if !rows_valid(program, batch, rows) {
+                    out.fill(f64::NAN);
+                    validate(program, batch, out)?;
+                    // Unreachable while `rows_valid` agrees with `validate`;
+                    // were they ever to disagree, `validate` is the rule.
+                    self.run(batch, out);
+                    return Ok(());
+                }
+            }
+            Ok(())
+        })
     }
 
     /// The unchecked fast path: checks only the shape (column counts and the
@@ -427,6 +467,43 @@ fn with_ptrs<R>(cols: &[&[f64]], f: impl FnOnce(*const *const f64) -> R) -> R {
     } else {
         let v: Vec<*const f64> = cols.iter().map(|c| c.as_ptr()).collect();
         f(v.as_ptr())
+    }
+}
+
+/// The primitive columns' base pointers, shifted to a block's first row
+/// without allocating per block (on the stack for up to 16 columns).
+struct ColumnPtrs<'a> {
+    cols: &'a [&'a [f64]],
+    stack: [*const f64; 16],
+    heap: Vec<*const f64>,
+}
+
+impl<'a> ColumnPtrs<'a> {
+    fn new(cols: &'a [&'a [f64]]) -> ColumnPtrs<'a> {
+        let heap = if cols.len() > 16 {
+            vec![std::ptr::null(); cols.len()]
+        } else {
+            Vec::new()
+        };
+        ColumnPtrs {
+            cols,
+            stack: [std::ptr::null(); 16],
+            heap,
+        }
+    }
+
+    /// The array of `col[row..]` pointers; `row` must be at most every
+    /// column's length.
+    fn shifted(&mut self, row: usize) -> *const *const f64 {
+        let ptrs: &mut [*const f64] = if self.cols.len() > 16 {
+            &mut self.heap
+        } else {
+            &mut self.stack
+        };
+        for (p, c) in ptrs.iter_mut().zip(self.cols) {
+            *p = c[row..].as_ptr();
+        }
+        ptrs.as_ptr()
     }
 }
 
