@@ -65,17 +65,24 @@ pub fn find(name: &str, dirs: &[PathBuf]) -> Result<DomainText, FindError> {
     for dir in dirs {
         let path = dir.join(format!("{name}.drl"));
         if path.is_file() {
-            return match std::fs::read_to_string(&path) {
-                Ok(text) => Ok(DomainText {
+            // Read as reward files are (a byte-order mark skipped, the first
+            // byte that is not UTF-8 located).
+            return match crate::SourceFile::read(&path) {
+                Ok(file) => Ok(DomainText {
                     name: name.to_string(),
-                    // Some editors start UTF-8 files with a byte-order mark.
-                    text: match text.strip_prefix('\u{feff}') {
-                        Some(rest) => rest.to_string(),
-                        None => text,
-                    },
+                    text: file.text,
                     source: DomainSource::File(path),
                 }),
-                Err(e) => Err(FindError::Unreadable(path, e.to_string())),
+                Err(crate::ReadError::NotUtf8(e)) => Err(FindError::Unreadable(
+                    path,
+                    format!(
+                        "not UTF-8 text at line {}, column {} (byte 0x{:02x}); save it as UTF-8",
+                        e.line, e.column, e.byte
+                    ),
+                )),
+                Err(crate::ReadError::Io { message, .. }) => {
+                    Err(FindError::Unreadable(path, message))
+                }
             };
         }
     }

@@ -36,7 +36,7 @@ pub mod syntax;
 pub mod validate;
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 pub use batch::{BatchBuf, BatchError, BatchView};
@@ -75,7 +75,106 @@ impl SourceFile {
             Err(e) => Err(e.utf8_error().valid_up_to()),
         }
     }
+
+    /// A source file from the bytes of a file named `name`, as
+    /// [`SourceFile::from_bytes`] reads them, with the line and column of the
+    /// first byte that is not UTF-8 when there is one.
+    pub fn decode(name: impl Into<String>, mut bytes: Vec<u8>) -> Result<SourceFile, NotUtf8> {
+        let name = name.into();
+        let bom = if bytes.starts_with(b"\xEF\xBB\xBF") {
+            bytes.drain(..3);
+            3
+        } else {
+            0
+        };
+        match String::from_utf8(bytes) {
+            Ok(text) => Ok(SourceFile::new(name, text)),
+            Err(e) => {
+                let valid = e.utf8_error().valid_up_to();
+                let bytes = e.as_bytes();
+                // The prefix is valid UTF-8 by definition of `valid_up_to`.
+                let prefix = std::str::from_utf8(&bytes[..valid]).unwrap_or_default();
+                let line_start = prefix.rfind('\n').map_or(0, |i| i + 1);
+                Err(NotUtf8 {
+                    name,
+                    line: prefix.matches('\n').count() + 1,
+                    // In characters, as diagnostics count columns.
+                    column: prefix[line_start..].chars().count() + 1,
+                    offset: valid + bom,
+                    byte: bytes[valid],
+                })
+            }
+        }
+    }
+
+    /// Reads the file at `path` (named by its path in diagnostics): a UTF-8
+    /// byte-order mark is skipped; a file that is not UTF-8 is refused with
+    /// the position of its first bad byte. `derlc` and the Python package
+    /// read reward files through this.
+    pub fn read(path: &Path) -> Result<SourceFile, ReadError> {
+        let name = path.display().to_string();
+        match std::fs::read(path) {
+            Ok(bytes) => SourceFile::decode(name, bytes).map_err(ReadError::NotUtf8),
+            Err(e) => Err(ReadError::Io {
+                path: name,
+                message: e.to_string(),
+            }),
+        }
+    }
 }
+
+/// Where a file stops being UTF-8 text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NotUtf8 {
+    /// The file's name.
+    pub name: String,
+    /// The 1-based line of the first bad byte.
+    pub line: usize,
+    /// Its 1-based column, in characters (a byte-order mark not counted).
+    pub column: usize,
+    /// Its byte offset in the file.
+    pub offset: usize,
+    /// The byte.
+    pub byte: u8,
+}
+
+impl std::fmt::Display for NotUtf8 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}:{}:{}: not UTF-8 text (byte 0x{:02x} at offset {}); save the file as UTF-8",
+            self.name, self.line, self.column, self.byte, self.offset
+        )
+    }
+}
+
+impl std::error::Error for NotUtf8 {}
+
+/// Why [`SourceFile::read`] found no source file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ReadError {
+    /// The file could not be read (missing, a directory, no permission): an
+    /// I/O problem.
+    Io {
+        /// The path as given.
+        path: String,
+        /// The system's reason.
+        message: String,
+    },
+    /// The file was read but is not UTF-8 text: a problem with the file.
+    NotUtf8(NotUtf8),
+}
+
+impl std::fmt::Display for ReadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReadError::Io { path, message } => write!(f, "{path}: {message}"),
+            ReadError::NotUtf8(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for ReadError {}
 
 /// How a lint is treated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -419,4 +518,44 @@ impl Compiler {
 /// Compiles one file with fresh options (see [`Compiler`] to compile many).
 pub fn compile(file: &SourceFile, options: &Options) -> Compiled {
     Compiler::new(options.clone()).compile(file)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_bad_byte_is_located_by_line_and_column() {
+        let e = SourceFile::decode(
+            "r.drl",
+            b"use household;\nreward \xc3\xa9 + \xff;\n".to_vec(),
+        )
+        .unwrap_err();
+        // `é` is one character: the bad byte is the 12th character of line 2.
+        assert_eq!((e.line, e.column, e.offset, e.byte), (2, 12, 27, 0xff));
+        assert_eq!(
+            e.to_string(),
+            "r.drl:2:12: not UTF-8 text (byte 0xff at offset 27); save the file as UTF-8"
+        );
+        // A byte-order mark is skipped, but counted in the offset.
+        let e = SourceFile::decode("r.drl", b"\xEF\xBB\xBFab\x80".to_vec()).unwrap_err();
+        assert_eq!((e.line, e.column, e.offset, e.byte), (1, 3, 5, 0x80));
+        let ok = SourceFile::decode("r.drl", b"\xEF\xBB\xBFreward 1;".to_vec()).unwrap();
+        assert_eq!(ok.text, "reward 1;");
+    }
+
+    #[test]
+    fn reading_tells_a_missing_file_from_a_bad_one() {
+        let missing = SourceFile::read(Path::new("/nonexistent/r.drl")).unwrap_err();
+        assert!(matches!(missing, ReadError::Io { .. }), "{missing:?}");
+        assert!(missing.to_string().starts_with("/nonexistent/r.drl: "));
+        let p = std::env::temp_dir().join(format!("derl-read-{}.drl", std::process::id()));
+        std::fs::write(&p, b"reward \xfe;\n").unwrap();
+        let bad = SourceFile::read(&p).unwrap_err();
+        std::fs::remove_file(&p).unwrap();
+        assert!(
+            matches!(&bad, ReadError::NotUtf8(e) if (e.line, e.column) == (1, 8)),
+            "{bad:?}"
+        );
+    }
 }
