@@ -141,8 +141,9 @@ fn errors_in_a_narrowed_branch_show_the_narrowed_range() {
         .find(|d| d.code == "log-domain")
         .unwrap();
     let label = d.label.as_deref().unwrap_or("");
-    // g1 - 0.7 over g1 in (0.5, 1 + 1e-6], not over [1e-6, 1 + 1e-6].
-    assert!(label.contains("[-0.19999"), "{label}");
+    // g1 - 0.7 over g1 in (0.5, 1 + 1e-6], not over [1e-6, 1 + 1e-6] (which
+    // would print as [-0.699999, ...]); 8 digits, rounded outward.
+    assert!(label.contains("[-0.2, 0.300001]"), "{label}");
 }
 
 #[test]

@@ -5,11 +5,17 @@
 //! - [`num`]: values someone may paste back (witness inputs, rewards the
 //!   interpreter computed, declared bounds): the shortest text that reads
 //!   back as the same f64.
-//! - [`bound`] and [`interval`]: bounds the analysis proved, which carry
-//!   rounding noise in their last digits (`400000.39999999997`,
-//!   `1.0000002000000001`): the shortest decimal within [`SLACK_ULPS`] f64
-//!   steps of the bound (`400000.4`, `1.0000002`). Machine-readable output
-//!   (JSON) keeps the exact f64.
+//! - [`bound`]: one value the analysis proved, which carries rounding noise
+//!   in its last digits (`400000.39999999997`, `1.0000002000000001`): the
+//!   shortest decimal within [`SLACK_ULPS`] f64 steps of it (`400000.4`,
+//!   `1.0000002`).
+//! - [`interval`] and [`range`]: ranges the analysis proved, with at most
+//!   [`RANGE_DIGITS`] significant digits per bound, rounded outward (the
+//!   lower bound down, the upper up), so the printed range, read back,
+//!   still contains the proven one: `[1.4e-12, 1.0000025]` for
+//!   `[1.4e-12, 1.0000024000014]`.
+//!
+//! Machine-readable output (JSON) keeps the exact f64s.
 
 use super::interval::Interval;
 
@@ -36,14 +42,67 @@ pub fn bound(x: f64) -> String {
     num(shortest_near(x))
 }
 
-/// `[lo, hi]` of a proven range.
+/// Most significant digits of a bound in a range printed for people.
+pub const RANGE_DIGITS: usize = 8;
+
+/// `[lo, hi]` of a proven range (see [`range`]).
 pub fn interval(i: Interval) -> String {
     range(i.lo, i.hi)
 }
 
-/// `[lo, hi]` of a proven range, from its bounds.
+/// `[lo, hi]` of a proven range, from its bounds: each with at most
+/// [`RANGE_DIGITS`] significant digits, `lo` rounded down and `hi` up, so
+/// that the printed bounds read back as f64s `≤ lo` and `≥ hi`.
 pub fn range(lo: f64, hi: f64) -> String {
-    format!("[{}, {}]", bound(lo), bound(hi))
+    format!("[{}, {}]", outward(lo, false), outward(hi, true))
+}
+
+/// `x` with at most [`RANGE_DIGITS`] significant digits, rounded toward
+/// +∞ when `up` (toward −∞ otherwise): the text reads back as an f64 on
+/// that side of `x` (or `x` itself).
+fn outward(x: f64, up: bool) -> String {
+    if !x.is_finite() || x == 0.0 || significant_digits(x.abs()) <= RANGE_DIGITS {
+        return num(x);
+    }
+    if x < 0.0 {
+        // Rounding −x the other way, then negating, rounds x this way.
+        return format!("-{}", outward(-x, !up));
+    }
+    // The nearest decimal of RANGE_DIGITS digits, `mantissa × 10^exp`
+    // (correctly rounded from the exact binary value by `{:.N$e}`).
+    let text = format!("{x:.prec$e}", prec = RANGE_DIGITS - 1);
+    let Some((digits, exp)) = text.split_once('e') else {
+        return num(x);
+    };
+    let (Ok(mut mantissa), Ok(exp)) = (digits.replace('.', "").parse::<u64>(), exp.parse::<i32>())
+    else {
+        return num(x);
+    };
+    let exp = exp - (RANGE_DIGITS as i32 - 1);
+    let read = |m: u64| format!("{m}e{exp}").parse::<f64>().unwrap_or(f64::NAN);
+    // The nearest decimal is within half a unit of its last digit, so one
+    // unit outward is past `x`, and reads back past it (or at it): reading
+    // back rounds to the nearest f64, and `x` is one.
+    let y = read(mantissa);
+    if up && y < x {
+        mantissa += 1;
+    } else if !up && y > x {
+        // mantissa ≥ 10^(RANGE_DIGITS−1) > 1: this never reaches 0.
+        mantissa -= 1;
+    }
+    match read(mantissa) {
+        // The shortest text of the f64 it reads back as: no trailing zeros,
+        // and never more digits than the decimal it came from.
+        y if y.is_finite() => num(y),
+        // Rounded up past f64::MAX: the decimal itself (it reads back as ∞).
+        _ => {
+            let m = mantissa.to_string();
+            let (first, rest) = m.split_at(1);
+            let rest = rest.trim_end_matches('0');
+            let point = if rest.is_empty() { "" } else { "." };
+            format!("{first}{point}{rest}e{}", exp + m.len() as i32 - 1)
+        }
+    }
 }
 
 /// The f64 within [`SLACK_ULPS`] steps of `x`, on `x`'s side of 0, whose
@@ -165,10 +224,84 @@ mod tests {
                 "{x}"
             );
         }
-        assert_eq!(interval(Interval::new(0.0, 0.5)), "[0, 0.5]");
         // Never more than SLACK_ULPS steps away.
         let x = 400000.39999999997f64;
         let b: f64 = bound(x).parse().unwrap();
         assert!(b >= steps(x, SLACK_ULPS, false) && b <= steps(x, SLACK_ULPS, true));
+    }
+
+    #[test]
+    fn ranges_round_outward_to_eight_digits() {
+        assert_eq!(interval(Interval::new(0.0, 0.5)), "[0, 0.5]");
+        assert_eq!(range(1.4e-12, 1.0000024000014), "[1.4e-12, 1.0000025]");
+        assert_eq!(range(1e-6, 1.0000010000000001), "[1e-6, 1.0000011]");
+        // One f64 step below 1.4e-12 is below it as a decimal too.
+        assert_eq!(
+            range(1.4e-12f64.next_down(), 1.0f64.next_up()),
+            "[1.3999999e-12, 1.0000001]"
+        );
+        assert_eq!(range(4e-7, 0.4000003999999999), "[4e-7, 0.4000004]");
+        assert_eq!(range(-0.09910068950189543, 1.0), "[-0.09910069, 1]");
+        assert_eq!(
+            range(-1.0000010000000001, -0.30000000000000004),
+            "[-1.0000011, -0.3]"
+        );
+        assert_eq!(range(0.1 + 0.2, 2.0 / 3.0), "[0.3, 0.66666667]");
+        assert_eq!(range(123456789.0, 1e300), "[123456780, 1e300]");
+        assert_eq!(
+            range(-f64::MAX, f64::MAX),
+            "[-1.7976932e308, 1.7976932e308]"
+        );
+        assert_eq!(range(5e-324, 1.2345678901e-310), "[5e-324, 1.2345679e-310]");
+    }
+
+    /// Significant digits of a printed number (leading and trailing zeros
+    /// not counted).
+    fn printed_digits(text: &str) -> usize {
+        let mantissa = text.split('e').next().unwrap_or("");
+        let digits: String = mantissa.chars().filter(char::is_ascii_digit).collect();
+        digits.trim_start_matches('0').trim_end_matches('0').len()
+    }
+
+    /// An f64 of any magnitude and sign, from its bits (NaN and ±∞ folded
+    /// to finite values).
+    fn any_finite() -> impl proptest::strategy::Strategy<Value = f64> {
+        use proptest::prelude::*;
+        prop_oneof![
+            any::<u64>().prop_map(|b| {
+                let x = f64::from_bits(b);
+                if x.is_finite() {
+                    x
+                } else {
+                    f64::from_bits(b >> 12)
+                }
+            }),
+            // Values like the analysis computes: sums and products of short
+            // decimals, with rounding noise in the last digits.
+            (-1e6f64..1e6, -1e3f64..1e3).prop_map(|(a, b)| a * 1e-3 + b / 7.0),
+        ]
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4096))]
+        #[test]
+        fn printed_ranges_contain_the_proven_ones(a in any_finite(), b in any_finite()) {
+            let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+            let text = range(lo, hi);
+            let inner = text.strip_prefix('[').and_then(|t| t.strip_suffix(']')).unwrap();
+            let (plo, phi) = inner.split_once(", ").unwrap();
+            let (rlo, rhi): (f64, f64) = (plo.parse().unwrap(), phi.parse().unwrap());
+            proptest::prop_assert!(rlo <= lo && rhi >= hi, "{text} for [{lo:e}, {hi:e}]");
+            proptest::prop_assert!(printed_digits(plo) <= RANGE_DIGITS, "{text}");
+            proptest::prop_assert!(printed_digits(phi) <= RANGE_DIGITS, "{text}");
+            // Outward by less than one unit in the eighth digit: tight, on
+            // the same side of 0.
+            for (x, r) in [(lo, rlo), (hi, rhi)] {
+                if r.is_finite() {
+                    // (1e-323: two steps of the subnormal spacing.)
+                    proptest::prop_assert!((r - x).abs() <= x.abs() * 1e-7 + 1e-323, "{text}");
+                }
+            }
+        }
     }
 }
