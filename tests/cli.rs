@@ -711,3 +711,89 @@ fn a_file_without_a_reward_is_refused_where_one_is_needed() {
         assert_eq!(derlc(&missing).status.code(), Some(2), "{missing:?}");
     }
 }
+
+/// A file that is not UTF-8 is bad data (exit 1), located by line and
+/// column, wherever `derlc` reads one; a missing file stays an I/O error.
+#[test]
+fn a_file_that_is_not_utf8_is_a_file_error_with_its_position() {
+    let dir = std::env::temp_dir().join(format!("derlc-utf8-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("latin1.drl");
+    // `é` in Latin-1 (0xe9) on line 2, after 9 characters.
+    std::fs::write(
+        &bad,
+        b"use household;\n// caf\xe9 au lait\nreward success;\n",
+    )
+    .unwrap();
+    let at = format!("{}:2:7: not UTF-8 text (byte 0xe9 at offset 21)", s(&bad));
+    let data = temp("utf8.jsonl", "{\"success\": 1}\n");
+    for args in [
+        vec!["check", s(&bad)],
+        vec!["compile", "--emit", "ranges", s(&bad)],
+        vec!["eval", s(&bad), "--input", s(&data)],
+        vec!["bench", "--batch", "8", s(&bad)],
+        vec!["fmt", "--check", s(&bad)],
+    ] {
+        let out = derlc(&args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(&at), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains("save the file as UTF-8"));
+    }
+    let out = derlc(&["check", "--format", "json", s(&bad)]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    assert!(v["error"].as_str().unwrap().contains(&at), "{v}");
+    // Data and standard input are read the same way.
+    let good = temp("utf8_good.drl", "use household;\nreward success;\n");
+    let latin = dir.join("latin1.jsonl");
+    std::fs::write(&latin, b"{\"success\": 1}\n{\"\xe9\": 1}\n").unwrap();
+    let out = derlc(&["eval", s(&good), "--input", latin.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("latin1.jsonl:2:3: not UTF-8"),
+        "{}",
+        stderr(&out)
+    );
+    let mut child = Command::new(env!("CARGO_BIN_EXE_derlc"))
+        .args(["fmt", "-"])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write as _;
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"reward\n\xff;\n")
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("<stdin>:2:1: not UTF-8"),
+        "{}",
+        stderr(&out)
+    );
+    // A domain file: the `use` is refused with the position in that file.
+    let lib = dir.join("lib");
+    std::fs::create_dir_all(&lib).unwrap();
+    std::fs::write(
+        lib.join("odd.drl"),
+        b"outcome primitive done: [0, 1]; // \xff\n",
+    )
+    .unwrap();
+    let user = temp("uses_odd.drl", "use odd;\nreward done;\n");
+    let out = derlc(&["check", "--stdlib", lib.to_str().unwrap(), s(&user)]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("not UTF-8 text at line 1, column 36 (byte 0xff)"),
+        "{}",
+        stderr(&out)
+    );
+    // Missing is still an I/O problem.
+    assert_eq!(
+        derlc(&["check", "/nonexistent/x.drl"]).status.code(),
+        Some(2)
+    );
+}

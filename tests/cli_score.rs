@@ -171,3 +171,113 @@ fn streams_in_constant_memory() {
         "peak {peak_kb} kB after {input_mb} MB of input"
     );
 }
+
+/// Peak resident memory of a running process, in kB.
+fn peak_kb(pid: u32) -> usize {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+/// A 50 MB line is answered with an error naming it (over the 16 MiB
+/// default limit), without being held in memory, and the next line is still
+/// scored.
+#[test]
+fn a_line_over_the_limit_is_refused_in_bounded_memory() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_derlc"))
+        .args(["score", formula().to_str().unwrap()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let huge = format!(
+        "{{\"signals\": {{\"subgoal\": [{}0]}}}}\n",
+        "0.5,".repeat(12_500_000)
+    );
+    let writer = std::thread::spawn(move || {
+        stdin.write_all(huge.as_bytes()).unwrap();
+        let next = r#"{"primitives": {"success": 1}, "signals": {"subgoal": [1]}}"#;
+        writeln!(stdin, "{next}").unwrap();
+        stdin.flush().unwrap();
+        stdin
+    });
+    let mut answers = [String::new(), String::new()];
+    for a in &mut answers {
+        stdout.read_line(a).unwrap();
+    }
+    let stdin = writer.join().unwrap();
+    let peak = peak_kb(child.id());
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let first: serde_json::Value = serde_json::from_str(&answers[0]).unwrap();
+    assert_eq!(first["line"], 1);
+    let message = "the line is 50000029 bytes, over the limit of 16777216 bytes";
+    assert!(
+        first["error"].as_str().unwrap().contains(message),
+        "{first}"
+    );
+    assert!(err.contains(&format!("<stdin>:1: {message}")), "{err}");
+    assert!(err.contains("--max-line-bytes"), "{err}");
+    assert_eq!(answers[1], "{\"reward\":1.0}\n");
+    assert!(peak < 64_000, "peak {peak} kB for a 50 MB line");
+}
+
+#[test]
+fn max_line_bytes_sets_the_limit() {
+    let line = |success: u32, pad: usize| {
+        format!(
+            "{{\"primitives\": {{\"success\": {success}}},{} \"signals\": {{\"subgoal\": []}}}}",
+            " ".repeat(pad)
+        )
+    };
+    let limit = line(1, 0).len();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_derlc"))
+        .args(["score", "--max-line-bytes", &limit.to_string()])
+        .arg(formula())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The last line has no newline and exactly fits.
+    let input = format!("{}\n{}\n{}", line(1, 0), line(1, 1), line(0, 0));
+    let mut stdin = child.stdin.take().unwrap();
+    stdin.write_all(input.as_bytes()).unwrap();
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(lines.len(), 3, "{text}");
+    assert_eq!(lines[0], "{\"reward\":0.7}");
+    let over = format!(
+        "the line is {} bytes, over the limit of {limit} bytes",
+        limit + 1
+    );
+    assert!(
+        lines[1].contains(&over) && lines[1].contains("\"line\":2"),
+        "{text}"
+    );
+    assert_eq!(lines[2], "{\"reward\":0.0}");
+}
+
+/// Numbers in messages are short: `1e308`, not 309 digits.
+#[test]
+fn numbers_in_messages_are_short() {
+    let (out, err, code) = score("{\"primitives\": {\"success\": 1e308}}\n");
+    assert_eq!(code, Some(1));
+    let message = "field `success`: 1e308 is outside the declared range [0, 1]";
+    assert!(out.contains(message), "{out}");
+    assert!(err.contains(message), "{err}");
+    let (out, _, code) = score("{\"primitives\": {\"success\": -2.5e-300}}\n");
+    assert_eq!(code, Some(1));
+    assert!(out.contains("-2.5e-300 is outside"), "{out}");
+}

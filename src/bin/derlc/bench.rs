@@ -4,6 +4,7 @@
 //! prints ns per trajectory for each, their ratio, and the parse + check +
 //! compile latency.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -11,7 +12,7 @@ use derl::generate::{self, Rng};
 use derl::jit::Scorer;
 use serde::Serialize;
 
-use crate::common::{CompileFlags, Format, print_diagnostics, read_source};
+use crate::common::{CompileFlags, Exit, Format, Out, print_diagnostics, read_source_or_exit};
 
 /// Arguments of `derlc bench`.
 #[derive(Debug, clap::Args)]
@@ -103,38 +104,45 @@ fn check_batch_size(args: &Args, program: &derl::Program) -> Result<(), String> 
     Ok(())
 }
 
-/// Runs the benchmark; 0 on success, 1 on formula errors or an engine
-/// mismatch, 2 on I/O errors or a batch size it refuses.
-pub fn run(args: &Args) -> i32 {
-    let src = match read_source(&args.file) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return 2;
+/// Runs the benchmark; 0 on success, 1 on formula errors (or a file that
+/// is not UTF-8) or an engine mismatch, 2 on I/O errors or a batch size it
+/// refuses.
+pub fn run(args: &Args, out: &mut Out) -> Exit {
+    match measure(args) {
+        Ok(report) => {
+            print_report(&report, args.format, out)?;
+            Ok(0)
         }
-    };
+        Err(code) => Ok(code),
+    }
+}
+
+/// Compiles the file and measures it; `Err` holds the exit code after
+/// printing why.
+fn measure(args: &Args) -> Result<Report, i32> {
+    let src = read_source_or_exit(&args.file)?;
     let Ok(options) = args.flags.options() else {
-        return 2;
+        return Err(2);
     };
     let compiler = derl::Compiler::new(options);
     let compiled = compiler.compile(&src);
     print_diagnostics(&compiled);
     if compiled.has_errors() {
-        return 1;
+        return Err(1);
     }
     let Some(program) = compiled.program else {
         eprintln!("error: {} has no `reward` to bench", args.file.display());
-        return 1;
+        return Err(1);
     };
     if let Err(e) = check_batch_size(args, &program) {
         eprintln!("error: {e}");
-        return 2;
+        return Err(2);
     }
     let scorer = match Scorer::compile(&program) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
-            return 1;
+            return Err(1);
         }
     };
 
@@ -157,18 +165,18 @@ pub fn run(args: &Args) -> i32 {
         Ok(v) => v,
         Err(e) => {
             eprintln!("error: {e}");
-            return 1;
+            return Err(1);
         }
     };
     let mut want = vec![0.0; view.len()];
     let mut got = vec![0.0; view.len()];
     if let Err(e) = derl::interp::score(&program, &view, &mut want) {
         eprintln!("error: {e}");
-        return 1;
+        return Err(1);
     }
     if let Err(e) = scorer.score(&view, &mut got) {
         eprintln!("error: {e}");
-        return 1;
+        return Err(1);
     }
     let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
     if let Some(t) = (0..want.len()).find(|&t| !same(want[t], got[t])) {
@@ -176,7 +184,7 @@ pub fn run(args: &Args) -> i32 {
             "error: engines disagree on trajectory {t}: interpreter {:?}, JIT {:?} (please report this bug)",
             want[t], got[t]
         );
-        return 1;
+        return Err(1);
     }
     let budget = Duration::from_millis(500);
     let per = |d: Duration| d.as_nanos() as f64 / args.batch.max(1) as f64;
@@ -206,33 +214,44 @@ pub fn run(args: &Args) -> i32 {
         jit_compile_us: jit.as_secs_f64() * 1e6,
         code_bytes: scorer.code_size(),
     };
-    match args.format {
-        Format::Json => println!(
+    Ok(report)
+}
+
+/// Prints the report: one JSON line, or a few lines for people.
+fn print_report(report: &Report, format: Format, out: &mut Out) -> std::io::Result<()> {
+    match format {
+        Format::Json => writeln!(
+            out,
             "{}",
-            serde_json::to_string(&report).expect("a report serializes")
-        ),
+            // Plain numbers and strings: serializing cannot fail (NaN is `null`).
+            serde_json::to_string(report).unwrap_or_default()
+        )?,
         Format::Human => {
-            println!(
+            writeln!(
+                out,
                 "{}: {} trajectories, {:.1} steps on average{}",
                 report.file,
                 report.batch,
                 report.mean_steps,
                 if report.simd { ", f64x2 loop" } else { "" }
-            );
-            println!(
+            )?;
+            writeln!(
+                out,
                 "  jit     {:>10.2} ns/trajectory ({:.2} validated)",
                 report.jit_ns_per_traj, report.jit_validated_ns_per_traj
-            );
-            println!(
+            )?;
+            writeln!(
+                out,
                 "  interp  {:>10.2} ns/trajectory",
                 report.interp_ns_per_traj
-            );
-            println!("  ratio   {:>10.1}x", report.ratio);
-            println!(
+            )?;
+            writeln!(out, "  ratio   {:>10.1}x", report.ratio)?;
+            writeln!(
+                out,
                 "  compile {:>10.1} us (parse + check {:.1}, jit {:.1}; {} bytes of code)",
                 report.compile_us, report.parse_check_us, report.jit_compile_us, report.code_bytes
-            );
+            )?;
         }
     }
-    0
+    Ok(())
 }

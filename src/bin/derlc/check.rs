@@ -1,11 +1,12 @@
 //! `derlc check`: syntax, names, ranges and lints of reward files.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 
 use derl::diag::JsonDiagnostic;
 use serde::Serialize;
 
-use crate::common::{CompileFlags, Format, print_diagnostics, read_source};
+use crate::common::{CompileFlags, Exit, Format, Out, print_diagnostics, read_source};
 
 /// Arguments of `derlc check`.
 #[derive(Debug, clap::Args)]
@@ -31,10 +32,11 @@ struct JsonReport<'a> {
     error: Option<String>,
 }
 
-/// Checks every file; 0 when none has an error, 1 when one has, 2 on I/O errors.
-pub fn run(args: &Args) -> i32 {
+/// Checks every file; 0 when none has an error, 1 when one has (or is not
+/// UTF-8), 2 on I/O errors.
+pub fn run(args: &Args, out: &mut Out) -> Exit {
     let Ok(options) = args.flags.options() else {
-        return 2;
+        return Ok(2);
     };
     let compiler = derl::Compiler::new(options);
     let mut io_error = false;
@@ -43,8 +45,11 @@ pub fn run(args: &Args) -> i32 {
         let src = match read_source(path) {
             Ok(s) => s,
             Err(e) => {
-                eprintln!("error: {e}");
-                io_error = true;
+                eprintln!("error: {}", e.message);
+                match e.code {
+                    2 => io_error = true,
+                    _ => any_error = true,
+                }
                 if args.format == Format::Json {
                     // One object per file, readable ones or not.
                     let name = path.display().to_string();
@@ -53,10 +58,10 @@ pub fn run(args: &Args) -> i32 {
                         ok: false,
                         range: None,
                         diagnostics: Vec::new(),
-                        error: Some(e),
+                        error: Some(e.message),
                     };
                     if let Ok(s) = serde_json::to_string(&report) {
-                        println!("{s}");
+                        writeln!(out, "{s}")?;
                     }
                 }
                 continue;
@@ -85,7 +90,7 @@ pub fn run(args: &Args) -> i32 {
                 if warnings > 0 {
                     line += &format!(", {warnings} warning{}", plural(warnings));
                 }
-                println!("{line}");
+                writeln!(out, "{line}")?;
             }
             Format::Json => {
                 let diagnostics = c.diagnostics.iter().map(|d| c.json(d)).collect();
@@ -97,7 +102,7 @@ pub fn run(args: &Args) -> i32 {
                     error: None,
                 };
                 match serde_json::to_string(&report) {
-                    Ok(s) => println!("{s}"),
+                    Ok(s) => writeln!(out, "{s}")?,
                     Err(e) => {
                         eprintln!("error: cannot write JSON: {e}");
                         io_error = true;
@@ -106,13 +111,13 @@ pub fn run(args: &Args) -> i32 {
             }
         }
     }
-    if io_error {
+    Ok(if io_error {
         2
     } else if any_error {
         1
     } else {
         0
-    }
+    })
 }
 
 fn plural(n: usize) -> &'static str {

@@ -1,10 +1,101 @@
-//! What every subcommand shares: compiler options from flags, reading files,
-//! printing diagnostics.
+//! What every subcommand shares: standard output, compiler options from
+//! flags, reading files, printing diagnostics.
 
-use std::io::IsTerminal as _;
+use std::io::{IsTerminal as _, Write};
 use std::path::{Path, PathBuf};
 
-use derl::{Compiled, LintLevels, Options, Program, SourceFile};
+use derl::{Compiled, LintLevels, Options, Program, ReadError, SourceFile};
+
+/// Standard output, as every subcommand writes it (`derlc` denies
+/// `print!`/`println!`, so nothing writes around it). A failed write is
+/// remembered: [`Out::finish`] turns it into the exit code, so a reader that
+/// closed the pipe (`derlc eval ... | head -1`) ends `derlc` quietly with 0,
+/// and a full disk is an error (exit 2) naming `<stdout>`, never a panic.
+pub struct Out {
+    stdout: std::io::StdoutLock<'static>,
+    failed: Option<std::io::Error>,
+}
+
+/// What a subcommand returns: its exit code, or the stdout failure that
+/// stopped it (raised by `?` on a write to [`Out`]).
+pub type Exit = std::io::Result<i32>;
+
+impl Out {
+    /// Standard output (line-buffered by the standard library; `derlc score`
+    /// adds a buffer of its own).
+    pub fn stdout() -> Out {
+        Out {
+            stdout: std::io::stdout().lock(),
+            failed: None,
+        }
+    }
+
+    /// True once a write or flush has failed.
+    pub fn has_failed(&self) -> bool {
+        self.failed.is_some()
+    }
+
+    /// The exit code of a subcommand that returned `result`: its own code,
+    /// 0 when the reader went away (a closed pipe is not an error of ours),
+    /// 2 with `error: <stdout>: REASON` on stderr when stdout failed
+    /// otherwise (a full disk) or an I/O error reached here.
+    pub fn finish(mut self, result: Exit) -> i32 {
+        let flushed = self.flush();
+        let error = match (self.failed.take(), result) {
+            (Some(e), _) => e,
+            (None, Err(e)) => e,
+            (None, Ok(code)) => match flushed {
+                Ok(()) => return code,
+                Err(e) => e,
+            },
+        };
+        if error.kind() == std::io::ErrorKind::BrokenPipe {
+            return 0;
+        }
+        eprintln!("error: <stdout>: {}", os_reason(&error));
+        2
+    }
+
+    fn record<T>(&mut self, r: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &r
+            && self.failed.is_none()
+        {
+            self.failed = Some(std::io::Error::new(e.kind(), os_reason(e)));
+        }
+        r
+    }
+}
+
+impl Write for Out {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if let Some(e) = &self.failed {
+            // Nothing more reaches a stdout that failed (the error is kept).
+            return Err(std::io::Error::new(e.kind(), "standard output failed"));
+        }
+        let r = self.stdout.write(buf);
+        self.record(r)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(std::io::Error::new(e.kind(), "standard output failed"));
+        }
+        let r = self.stdout.flush();
+        self.record(r)
+    }
+}
+
+/// An I/O error's reason without the `(os error N)` Rust appends: `No space
+/// left on device`.
+fn os_reason(e: &std::io::Error) -> String {
+    let text = e.to_string();
+    match e.raw_os_error() {
+        Some(code) => text
+            .strip_suffix(&format!(" (os error {code})"))
+            .map_or(text.clone(), str::to_string),
+        None => text,
+    }
+}
 
 /// Output formats of the reporting subcommands (`check`, `bench`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -153,15 +244,34 @@ pub fn check_stdlib_dirs(dirs: &[PathBuf]) -> Result<(), String> {
     Ok(())
 }
 
-/// Reads a source file; the error is a one-line message for stderr. A UTF-8
-/// byte-order mark at the start (some editors write one) is skipped.
-pub fn read_source(path: &Path) -> Result<SourceFile, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    SourceFile::from_bytes(path.display().to_string(), bytes).map_err(|at| {
-        format!(
-            "{}: not UTF-8 text (invalid byte at offset {at})",
-            path.display()
-        )
+/// Why a source file could not be read: the one-line message for stderr and
+/// the exit code (2 for an I/O problem, 1 for a file that is not UTF-8: bad
+/// data, with the line and column of its first bad byte).
+pub struct Unreadable {
+    /// `PATH: reason` or `PATH:LINE:COLUMN: reason`.
+    pub message: String,
+    /// The exit code.
+    pub code: i32,
+}
+
+/// Reads a source file ([`SourceFile::read`]: a UTF-8 byte-order mark at
+/// the start, which some editors write, is skipped).
+pub fn read_source(path: &Path) -> Result<SourceFile, Unreadable> {
+    SourceFile::read(path).map_err(|e| Unreadable {
+        code: match e {
+            ReadError::Io { .. } => 2,
+            ReadError::NotUtf8(_) => 1,
+        },
+        message: e.to_string(),
+    })
+}
+
+/// [`read_source`], printing why a file cannot be read; `Err` holds the exit
+/// code.
+pub fn read_source_or_exit(path: &Path) -> Result<SourceFile, i32> {
+    read_source(path).map_err(|e| {
+        eprintln!("error: {}", e.message);
+        e.code
     })
 }
 
@@ -179,12 +289,9 @@ pub fn print_diagnostics(c: &Compiled) {
 }
 
 /// Compiles a file from disk and prints its diagnostics; `Err(2)` on I/O
-/// problems, `Err(1)` when the file has errors.
+/// problems, `Err(1)` when the file has errors (or is not UTF-8).
 fn compile_path(path: &Path, options: &Options) -> Result<Compiled, i32> {
-    let src = read_source(path).map_err(|e| {
-        eprintln!("error: {e}");
-        2
-    })?;
+    let src = read_source_or_exit(path)?;
     let c = derl::compile(&src, options);
     print_diagnostics(&c);
     if c.has_errors() {

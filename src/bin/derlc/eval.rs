@@ -5,12 +5,14 @@
 //! Names the formula does not read may be left out. Every line is validated
 //! before anything is printed, so output line N always belongs to input line N.
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use derl::{BatchBuf, Program};
+use derl::check::fmt::num;
+use derl::{BatchBuf, Program, ReadError, SourceFile};
 use serde_json::{Map, Value};
 
-use crate::common::CompileFlags;
+use crate::common::{CompileFlags, Exit, Out};
 
 /// Which engine scores.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -38,20 +40,21 @@ pub struct Args {
 }
 
 /// Evaluates; 1 on formula errors or bad data, 2 on I/O errors.
-pub fn run(args: &Args) -> i32 {
+pub fn run(args: &Args, out: &mut Out) -> Exit {
     let program = match args.flags.reward(&args.file, "evaluate") {
         Ok(p) => p,
-        Err(code) => return code,
+        Err(code) => return Ok(code),
     };
-    let text = match std::fs::read_to_string(&args.input) {
-        // A UTF-8 byte-order mark at the start is not part of line 1.
-        Ok(t) => match t.strip_prefix('\u{feff}') {
-            Some(rest) => rest.to_string(),
-            None => t,
-        },
+    // Read as source files are: a UTF-8 byte-order mark at the start is not
+    // part of line 1, and bytes that are not UTF-8 are bad data (exit 1).
+    let text = match SourceFile::read(&args.input) {
+        Ok(file) => file.text,
         Err(e) => {
-            eprintln!("error: {}: {e}", args.input.display());
-            return 2;
+            eprintln!("error: {e}");
+            return Ok(match e {
+                ReadError::Io { .. } => 2,
+                ReadError::NotUtf8(_) => 1,
+            });
         }
     };
     let batch = match read_batch(&program, &args.input, &text) {
@@ -63,33 +66,35 @@ pub fn run(args: &Args) -> i32 {
             if errors.len() > 20 {
                 eprintln!("error: ... and {} more bad lines", errors.len() - 20);
             }
-            return 1;
+            return Ok(1);
         }
     };
-    let mut out = vec![0.0; batch.len()];
+    let mut rewards = vec![0.0; batch.len()];
     let view = match batch.view() {
         Ok(v) => v,
         Err(e) => {
             eprintln!("error: {e}");
-            return 1;
+            return Ok(1);
         }
     };
     let scored = match args.engine {
-        Engine::Interp => derl::interp::score(&program, &view, &mut out).map_err(|e| e.to_string()),
-        Engine::Jit => score_jit(&program, &view, &mut out),
+        Engine::Interp => {
+            derl::interp::score(&program, &view, &mut rewards).map_err(|e| e.to_string())
+        }
+        Engine::Jit => score_jit(&program, &view, &mut rewards),
     };
     if let Err(e) = scored {
         eprintln!("error: {}: {e}", args.input.display());
-        return 1;
+        return Ok(1);
     }
-    let mut stdout = String::with_capacity(out.len() * 24);
-    for r in out {
+    let mut stdout = String::with_capacity(rewards.len() * 24);
+    for r in rewards {
         stdout.push_str("{\"reward\":");
         stdout.push_str(&serde_json::to_string(&r).unwrap_or_else(|_| "null".into()));
         stdout.push_str("}\n");
     }
-    print!("{stdout}");
-    0
+    out.write_all(stdout.as_bytes())?;
+    Ok(0)
 }
 
 fn score_jit(program: &Program, view: &derl::BatchView<'_>, out: &mut [f64]) -> Result<(), String> {
@@ -323,9 +328,12 @@ fn in_range(
         return Ok(());
     }
     let at = step.map(|t| format!(" step {t}:")).unwrap_or_default();
+    // Short forms (`1e308`, not 309 digits); the declared bounds as written.
     Err(format!(
-        "field `{name}`:{at} {x} is outside the declared range [{}, {}]",
-        r.lo, r.hi
+        "field `{name}`:{at} {} is outside the declared range [{}, {}]",
+        num(x),
+        num(r.lo),
+        num(r.hi)
     ))
 }
 

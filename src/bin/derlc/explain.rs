@@ -1,9 +1,11 @@
 //! `derlc explain CODE`: what a diagnostic code means, why it matters for RL
 //! training, and how to fix it. `derlc explain --list` lists every code.
 
+use std::io::Write as _;
+
 use derl::check::{CODES, explain};
 
-use crate::common::normalize_code as normalize;
+use crate::common::{Exit, Out, normalize_code as normalize};
 
 /// Arguments of `derlc explain`.
 #[derive(Debug, clap::Args)]
@@ -24,23 +26,23 @@ fn summary(text: &str) -> &str {
 
 /// Runs the subcommand; returns the exit code (0 known code or `--list`, 2
 /// unknown or missing code: a usage error, like an unknown flag).
-pub fn run(args: &Args) -> i32 {
+pub fn run(args: &Args, out: &mut Out) -> Exit {
     if args.list {
         let width = CODES.iter().map(|(c, _)| c.len()).max().unwrap_or(0);
         for (code, text) in CODES {
-            println!("{code:width$}  {}", summary(text));
+            writeln!(out, "{code:width$}  {}", summary(text))?;
         }
-        return 0;
+        return Ok(0);
     }
     let Some(code) = &args.code else {
         eprintln!("derlc explain: give a code, e.g. `derlc explain div-by-zero`, or `--list`");
-        return 2;
+        return Ok(2);
     };
     let code = normalize(code);
     match explain(&code) {
         Some(text) => {
-            println!("{text}");
-            0
+            writeln!(out, "{text}")?;
+            Ok(0)
         }
         None => {
             let names: Vec<&str> = CODES.iter().map(|(c, _)| *c).collect();
@@ -52,7 +54,7 @@ pub fn run(args: &Args) -> i32 {
                     "derlc explain: unknown code `{code}`; `derlc explain --list` lists them all"
                 ),
             }
-            2
+            Ok(2)
         }
     }
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use derl::SourceFile;
 use derl::syntax::{Limits, parse, sexpr};
 
-use crate::common::read_source;
+use crate::common::{Exit, Out, read_source_or_exit};
 
 /// Arguments of `derlc fmt`.
 #[derive(Debug, clap::Args)]
@@ -26,11 +26,11 @@ enum Outcome {
 
 /// Formats every file; 1 when a file has a syntax error (or needs formatting
 /// under `--check`), 2 on I/O errors.
-pub fn run(args: &Args) -> i32 {
+pub fn run(args: &Args, out: &mut Out) -> Exit {
     let mut code = 0;
     for path in &args.files {
         let r = if path == Path::new("-") {
-            stdin(args.check)
+            stdin(args.check, out)
         } else {
             file(path, args.check)
         };
@@ -47,8 +47,11 @@ pub fn run(args: &Args) -> i32 {
             Ok(Outcome::Changed) => eprintln!("formatted {}", path.display()),
             Err(c) => code = code.max(c),
         }
+        if out.has_failed() {
+            break; // `Out::finish` says why
+        }
     }
-    code
+    Ok(code)
 }
 
 /// The formatted text, or the exit code after printing why there is none.
@@ -74,10 +77,7 @@ fn format_source(src: &SourceFile) -> Result<String, i32> {
 }
 
 fn file(path: &Path, check: bool) -> Result<Outcome, i32> {
-    let src = read_source(path).map_err(|e| {
-        eprintln!("error: {e}");
-        2
-    })?;
+    let src = read_source_or_exit(path)?;
     let out = format_source(&src)?;
     if out == src.text {
         return Ok(Outcome::Unchanged);
@@ -91,15 +91,23 @@ fn file(path: &Path, check: bool) -> Result<Outcome, i32> {
     Ok(Outcome::Changed)
 }
 
-fn stdin(check: bool) -> Result<Outcome, i32> {
-    let mut text = String::new();
-    std::io::stdin().read_to_string(&mut text).map_err(|e| {
+fn stdin(check: bool, sink: &mut Out) -> Result<Outcome, i32> {
+    let mut bytes = Vec::new();
+    std::io::stdin().read_to_end(&mut bytes).map_err(|e| {
         eprintln!("error: <stdin>: {e}");
         2
     })?;
-    let out = format_source(&SourceFile::new("<stdin>", text.clone()))?;
-    if !check {
-        print!("{out}");
+    // Text that is not UTF-8 is bad data, as in a file (exit 1).
+    let src = SourceFile::decode("<stdin>", bytes).map_err(|e| {
+        eprintln!("error: {e}");
+        1
+    })?;
+    let out = format_source(&src)?;
+    let text = src.text;
+    // A failed write is kept in `sink`; `Out::finish` turns it into the exit
+    // code (0 for a closed pipe, 2 otherwise).
+    if !check && sink.write_all(out.as_bytes()).is_err() {
+        return Err(2);
     }
     Ok(if out == text {
         Outcome::Unchanged

@@ -1,11 +1,14 @@
 //! `derlc sample`: random formulas from the decoding automaton, to debug it and
 //! to show what the Meta-Optimizer's search space looks like.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 
 use derl::automaton::{Automaton, Grammar, Semantics, Vocab, VocabConfig};
 use derl::generate::Rng;
 use derl::{Compiler, Options, SourceFile};
+
+use crate::common::{Exit, Out};
 
 /// Arguments of `derlc sample`.
 #[derive(Debug, clap::Args)]
@@ -69,14 +72,14 @@ fn finite_constant(text: &str) -> Result<f64, String> {
 }
 
 /// Runs the subcommand; returns the exit code.
-pub fn run(args: &Args) -> i32 {
+pub fn run(args: &Args, out: &mut Out) -> Exit {
     if args.budget == 0 {
         eprintln!("error: --budget must be at least 1 (a formula has at least one token)");
-        return 2;
+        return Ok(2);
     }
     if let Err(e) = crate::common::check_stdlib_dirs(&args.stdlib) {
         eprintln!("error: {e}");
-        return 2;
+        return Ok(2);
     }
     let options = Options {
         domain: Some(args.domain.clone()),
@@ -94,7 +97,7 @@ pub fn run(args: &Args) -> i32 {
         for d in &probe.diagnostics {
             eprintln!("error: {}", d.message);
         }
-        return 2;
+        return Ok(2);
     };
     let mut config = VocabConfig::default();
     if let Some(c) = &args.constants {
@@ -141,13 +144,13 @@ pub fn run(args: &Args) -> i32 {
                     None => "ok".to_string(),
                 }
             };
-            println!("{text}\t# {} tokens, {verdict}", ids.len() - 1);
+            writeln!(out, "{text}\t# {} tokens, {verdict}", ids.len() - 1)?;
         } else {
-            println!("{text}");
+            writeln!(out, "{text}")?;
         }
     }
     if args.check {
         eprintln!("# {} of {} pass the checker", args.n - failed, args.n);
     }
-    0
+    Ok(0)
 }
