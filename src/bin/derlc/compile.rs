@@ -1,9 +1,10 @@
 //! `derlc compile FILE --emit clif|ast|ranges|ir|normal`: shows a compiled
 //! form of a reward file.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 
-use crate::common::CompileFlags;
+use crate::common::{CompileFlags, Exit, Out};
 
 /// What to print.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -52,27 +53,27 @@ pub struct Args {
 }
 
 /// Runs the subcommand; 0 on success, 1 when the file has errors, 2 on I/O errors.
-pub fn run(args: &Args) -> i32 {
+pub fn run(args: &Args, out: &mut Out) -> Exit {
     let compiled = match args.flags.compile(&args.file) {
         Ok(c) => c,
-        Err(code) => return code,
+        Err(code) => return Ok(code),
     };
     if args.emit == Emit::Ast {
         match &compiled.module {
             Some(m) => {
-                println!("{}", derl::syntax::sexpr(m));
-                return 0;
+                writeln!(out, "{}", derl::syntax::sexpr(m))?;
+                return Ok(0);
             }
-            None => return 1,
+            None => return Ok(1),
         }
     }
     let Some(program) = &compiled.program else {
         eprintln!("error: {} has no `reward` to compile", args.file.display());
-        return 1;
+        return Ok(1);
     };
     match args.emit {
         Emit::Ast => unreachable!("handled above"),
-        Emit::Ir => print!("{program}"),
+        Emit::Ir => write!(out, "{program}")?,
         Emit::Normal => {
             use derl::normal::{Invariance, normal_form};
             let inv = match args.scale {
@@ -80,33 +81,35 @@ pub fn run(args: &Args) -> i32 {
                 Scale::None => Invariance::Offset,
             };
             let n = normal_form(program, inv);
-            println!("{}", n.source(program, args.flags.domain.as_deref()));
+            writeln!(out, "{}", n.source(program, args.flags.domain.as_deref()))?;
         }
         Emit::Ranges => {
             // Declared bounds exactly (they read back as written); the proven
-            // range without its rounding noise (`derlc check --format json`
+            // range in 8 digits, rounded outward (`derlc check --format json`
             // has the exact f64s).
             use derl::check::fmt::{num, range};
             for p in program.primitives() {
-                println!(
+                writeln!(
+                    out,
                     "primitive {}: [{}, {}]",
                     p.name,
                     num(p.range.lo),
                     num(p.range.hi)
-                );
+                )?;
             }
             for s in program.signals() {
-                println!(
+                writeln!(
+                    out,
                     "signal {}: [{}, {}]",
                     s.name,
                     num(s.range.lo),
                     num(s.range.hi)
-                );
+                )?;
             }
             match compiled.range() {
-                Some((lo, hi)) => println!("reward: {}", range(lo, hi)),
-                None if compiled.report.is_none() => println!("reward: not checked"),
-                None => println!("reward: no range proven"),
+                Some((lo, hi)) => writeln!(out, "reward: {}", range(lo, hi))?,
+                None if compiled.report.is_none() => writeln!(out, "reward: not checked")?,
+                None => writeln!(out, "reward: no range proven")?,
             }
         }
         Emit::Clif => {
@@ -115,13 +118,13 @@ pub fn run(args: &Args) -> i32 {
                 ..Default::default()
             };
             match derl::jit::clif_with(program, options) {
-                Ok(text) => print!("{text}"),
+                Ok(text) => write!(out, "{text}")?,
                 Err(e) => {
                     eprintln!("error: {e}");
-                    return 1;
+                    return Ok(1);
                 }
             }
         }
     }
-    0
+    Ok(0)
 }
