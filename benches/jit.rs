@@ -6,7 +6,8 @@
 //!   Cranelift's optimizer (a; by default it runs only on reduction loops),
 //! - `jit_unoptimized` / `jit_unfused`: without the optimizer, and also with
 //!   one loop per reduction instead of one per window (b),
-//! - `jit_validated`: the safe `score` (validates every value first),
+//! - `jit_validated`: the safe `score` (scores and validates block by block;
+//!   its ratio to `jit` is the cost of validation, issue 25: ≤ 1.2×),
 //! - `interp`: the reference interpreter (`score_unvalidated`),
 //! - `rust`: a hand-written Rust function of the same formula (the limit),
 //! - `rust_simd` (b): the formula hand-tuned with SSE2 intrinsics, four

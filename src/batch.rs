@@ -88,7 +88,7 @@ impl<'a> BatchView<'a> {
         if step_offsets[0] != 0 {
             return Err(BatchError::OffsetsNotMonotone { trajectory: 0 });
         }
-        if let Some(i) = step_offsets.windows(2).position(|w| w[1] < w[0]) {
+        if let Some(i) = first_decrease(step_offsets) {
             return Err(BatchError::OffsetsNotMonotone { trajectory: i });
         }
         for (column, c) in primitives.iter().enumerate() {
@@ -147,6 +147,27 @@ impl<'a> BatchView<'a> {
     pub fn steps(&self, i: usize) -> std::ops::Range<usize> {
         self.step_offsets[i] as usize..self.step_offsets[i + 1] as usize
     }
+}
+
+/// The first `i` with `offsets[i + 1] < offsets[i]`. Every batch pays this
+/// scan (a Python call builds a view per call), so it runs branch-free over
+/// chunks, which vectorises, and searches only a chunk that failed.
+fn first_decrease(offsets: &[u32]) -> Option<usize> {
+    const CHUNK: usize = 1024;
+    let mut base = 0;
+    while base + 1 < offsets.len() {
+        let end = offsets.len().min(base + CHUNK + 1);
+        let s = &offsets[base..end];
+        let ok = s[1..]
+            .iter()
+            .zip(s)
+            .fold(true, |ok, (next, prev)| ok & (next >= prev));
+        if !ok {
+            return s.windows(2).position(|w| w[1] < w[0]).map(|i| base + i);
+        }
+        base = end - 1;
+    }
+    None
 }
 
 /// An owned batch, for tests, `derlc eval` and benchmarks.
@@ -233,6 +254,30 @@ mod tests {
         assert_eq!(v.steps(0), 0..2);
         assert_eq!(v.steps(1), 2..2);
         assert_eq!(v.signals()[1][v.steps(2)], [0.0]);
+    }
+
+    #[test]
+    fn the_first_decrease_is_found_in_every_chunk() {
+        let mut offsets: Vec<u32> = (0..5000).collect();
+        assert_eq!(first_decrease(&offsets), None);
+        assert_eq!(first_decrease(&[]), None);
+        assert_eq!(first_decrease(&[0]), None);
+        for at in [0, 1, 1023, 1024, 1025, 2047, 2048, 4998] {
+            let saved = offsets[at + 1];
+            offsets[at + 1] = offsets[at] - 1.min(offsets[at]);
+            if offsets[at + 1] < offsets[at] {
+                assert_eq!(first_decrease(&offsets), Some(at), "{at}");
+            }
+            // A second, later decrease does not hide the first.
+            offsets[4999] = 0;
+            if offsets[at + 1] < offsets[at] {
+                assert_eq!(first_decrease(&offsets), Some(at), "{at}");
+            }
+            offsets[4999] = 4999;
+            offsets[at + 1] = saved;
+        }
+        offsets[3000] = 0;
+        assert_eq!(first_decrease(&offsets), Some(2999));
     }
 
     #[test]

@@ -203,6 +203,16 @@ pub fn validate_shape(
     batch: &BatchView<'_>,
     out: &[f64],
 ) -> Result<(), ScoreError> {
+    validate_shape_len(program, batch, out.len())
+}
+
+/// [`validate_shape`] for an output of `out_len` slots (which may not be
+/// initialised yet).
+pub(crate) fn validate_shape_len(
+    program: &Program,
+    batch: &BatchView<'_>,
+    out_len: usize,
+) -> Result<(), ScoreError> {
     if batch.primitives().len() != program.primitives().len() {
         return Err(BatchError::ColumnCount {
             kind: "primitive",
@@ -219,9 +229,9 @@ pub fn validate_shape(
         }
         .into());
     }
-    if out.len() != batch.len() {
+    if out_len != batch.len() {
         return Err(ScoreError::OutputLength {
-            found: out.len(),
+            found: out_len,
             expected: batch.len(),
         });
     }

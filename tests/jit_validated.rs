@@ -58,6 +58,8 @@ fn valid_batches_score_as_the_unvalidated_path_does() {
             derl::interp::score(&p, &view, &mut interp).unwrap();
             assert_eq!(bits(&safe), bits(&raw), "{text}, {n} rows");
             assert_eq!(bits(&safe), bits(&interp), "{text}, {n} rows");
+            let fresh = s.score_to_vec(&view).unwrap();
+            assert_eq!(bits(&fresh), bits(&raw), "{text}, {n} rows");
         }
     }
 }
@@ -139,6 +141,8 @@ fn invalid_batches_report_the_error_validate_reports() {
                         out.iter().all(|x| x.is_nan()),
                         "{text}: a slot kept a value"
                     );
+                    let v = s.score_to_vec(&view).unwrap_err();
+                    assert_eq!(w.to_string(), v.to_string(), "{text}, round {round}");
                     failures += 1;
                 }
                 (w, g) => panic!("{text}, round {round}: validate {w:?}, score {g:?}"),

@@ -32,6 +32,7 @@ mod libm;
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::fmt;
+use std::mem::MaybeUninit;
 use std::sync::{Arc, Mutex, OnceLock, Weak};
 
 use cranelift_codegen::Context;
@@ -44,7 +45,9 @@ use thiserror::Error;
 
 use crate::batch::BatchView;
 use crate::program::Program;
-use crate::validate::{ScoreError, blocks, rows_valid, validate, validate_shape};
+use crate::validate::{
+    ScoreError, blocks, rows_valid, validate, validate_shape, validate_shape_len,
+};
 
 pub use libm::{derl_exp, derl_log, derl_pow, derl_sigmoid, derl_tanh};
 
@@ -272,37 +275,74 @@ impl Scorer {
     /// the horizon, then signals), and every slot of `out` is NaN, so no
     /// result of a batch that failed can be taken for a score.
     pub fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), ScoreError> {
+        // SAFETY: `[f64]` and `[MaybeUninit<f64>]` have the same layout, and
+        // `score_into` writes only initialised `f64`s through the view, so
+        // `out` stays initialised.
+        let uninit = unsafe { &mut *(out as *mut [f64] as *mut [MaybeUninit<f64>]) };
+        self.score_into(batch, uninit).map(|_| ())
+    }
+
+    /// [`Scorer::score`] into a new vector, which is not zeroed first (the
+    /// scorer writes every slot): for callers that hand the scores on, like
+    /// the Python package, where zeroing 8 MB per 10⁶ rows costs as much as
+    /// validating them.
+    pub fn score_to_vec(&self, batch: &BatchView<'_>) -> Result<Vec<f64>, ScoreError> {
+        let mut v = Vec::with_capacity(batch.len());
+        self.score_into(batch, &mut v.spare_capacity_mut()[..batch.len()])?;
+        // SAFETY: `score_into` returned `Ok`, so it initialised every one of
+        // the `len` slots, which the capacity holds.
+        unsafe { v.set_len(batch.len()) };
+        Ok(v)
+    }
+
+    /// The body of [`Scorer::score`] on possibly uninitialised `out`: on
+    /// `Ok` every slot holds its score; on a value error every slot is NaN;
+    /// on a shape error nothing was written.
+    fn score_into<'o>(
+        &self,
+        batch: &BatchView<'_>,
+        out: &'o mut [MaybeUninit<f64>],
+    ) -> Result<&'o mut [f64], ScoreError> {
         let program = &self.inner.program;
-        validate_shape(program, batch, out)?;
+        validate_shape_len(program, batch, out.len())?;
         let mut prims = ColumnPtrs::new(batch.primitives());
-        with_ptrs(batch.signals(), |sigs| {
-            for rows in blocks(program, batch) {
+        let ok = with_ptrs(batch.signals(), |sigs| {
+            blocks(program, batch).all(|rows| {
                 // SAFETY: as in `run`, for the rows `rows` only: `blocks`
                 // yields ranges inside `0..len`, so the shifted primitive
                 // pointers have `rows.len()` values each, the shifted
                 // offsets `rows.len() + 1` entries (still absolute indices
                 // into the signal columns, whose pointers are not shifted),
-                // and `out[rows]` is exclusively ours.
+                // and `out[rows]` is exclusively ours (writing a slot needs
+                // no initialised value there).
                 unsafe {
                     (self.inner.func)(
                         prims.shifted(rows.start),
                         sigs,
                         batch.step_offsets().as_ptr().add(rows.start),
-                        out.as_mut_ptr().add(rows.start),
+                        out.as_mut_ptr().add(rows.start).cast::<f64>(),
                         rows.len() as u64,
                     )
                 }
-                if !rows_valid(program, batch, rows) {
-                    out.fill(f64::NAN);
-                    validate(program, batch, out)?;
-                    // Unreachable while `rows_valid` agrees with `validate`;
-                    // were they ever to disagree, `validate` is the rule.
-                    self.run(batch, out);
-                    return Ok(());
-                }
+                rows_valid(program, batch, rows)
+            })
+        });
+        if !ok {
+            for o in out.iter_mut() {
+                o.write(f64::NAN);
             }
-            Ok(())
-        })
+        }
+        // SAFETY: every slot is initialised: the blocks, which cover
+        // `0..len`, were all scored (`all` stopped early only on a failing
+        // block, and then every slot was just set to NaN).
+        let out = unsafe { &mut *(out as *mut [MaybeUninit<f64>] as *mut [f64]) };
+        if !ok {
+            validate(program, batch, out)?;
+            // Unreachable while `rows_valid` agrees with `validate`; were
+            // they ever to disagree, `validate` is the rule.
+            self.run(batch, out);
+        }
+        Ok(out)
     }
 
     /// The unchecked fast path: checks only the shape (column counts and the
