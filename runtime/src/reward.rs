@@ -311,25 +311,30 @@ mod tests {
     }
 
     /// Another environment's reward, or a domain file, is refused for what
-    /// it is, not for the duplicate names reading two domains causes.
+    /// it is, not for the duplicate names reading two domains causes (the
+    /// environments' domains declare `success` each).
     #[test]
     fn the_real_error_leads() {
-        let err = format!(
-            "{:#}",
-            Reward::compile("household", "r.drl", "use lab;\nreward success;\n").unwrap_err()
-        );
-        assert!(err.contains("[wrong-domain]"), "{err}");
-        assert!(!err.contains("duplicate-name"), "{err}");
-        let stdlib = include_str!("../../stdlib/household.drl");
-        let err = format!(
-            "{:#}",
-            Reward::compile("household", "household.drl", stdlib).unwrap_err()
-        );
-        assert!(
-            err.contains("[domain-file]") && err.contains("this is a domain file"),
-            "{err}"
-        );
-        assert!(!err.contains("duplicate-name"), "{err}");
+        let domains: Vec<&str> = crate::env::names()
+            .iter()
+            .filter_map(|n| crate::env::info(n).ok().map(|i| i.domain))
+            .collect();
+        for &here in &domains {
+            for &other in domains.iter().filter(|d| **d != here) {
+                let text = format!("use {other};\nreward success;\n");
+                let err = format!("{:#}", Reward::compile(here, "r.drl", &text).unwrap_err());
+                assert!(err.contains("[wrong-domain]"), "{err}");
+                assert!(!err.contains("duplicate-name"), "{err}");
+            }
+            let path = format!("{}/../stdlib/{here}.drl", env!("CARGO_MANIFEST_DIR"));
+            let stdlib = std::fs::read_to_string(&path).unwrap();
+            let err = format!("{:#}", Reward::compile(here, &path, &stdlib).unwrap_err());
+            assert!(
+                err.contains("[domain-file]") && err.contains("this is a domain file"),
+                "{err}"
+            );
+            assert!(!err.contains("duplicate-name"), "{err}");
+        }
         assert!(derl::check::codes::explain("domain-file").is_some());
     }
 }

@@ -827,7 +827,11 @@ mod tests {
     /// the key is what `reusable` files scores under.
     #[test]
     fn reuse_is_by_normal_form() {
-        let compiler = corpus::compiler("household");
+        // The default environment's domain (household: `subgoal`, `success`).
+        let domain = crate::env::info(crate::env::registry::DEFAULT)
+            .unwrap()
+            .domain;
+        let compiler = corpus::compiler(domain);
         let key = |t: &str, inv| normal_key(&compiler, t, inv).unwrap();
         let a = key(
             "0.2 * mean(subgoal, all) + 0.1 * success",
