@@ -451,10 +451,11 @@ impl Reward {
                 .map_err(|e| crate::columns::score_error(e).into_py(py))
         };
         let Some(out) = out else {
-            // A Rust vector handed to numpy without a copy; the scorer writes
-            // every slot.
-            let mut fresh = vec![0.0; view.len()];
-            run(&mut fresh)?;
+            // A Rust vector handed to numpy without a copy, not zeroed first
+            // (the scorer writes every slot).
+            let fresh = py
+                .detach(|| scorer.score_to_vec(&view))
+                .map_err(|e| crate::columns::score_error(e).into_py(py))?;
             return Ok(PyArray1::from_vec(py, fresh).into_any());
         };
         let array = crate::columns::output(out, view.len()).map_err(|e| e.into_py(py))?;
