@@ -515,10 +515,10 @@ mod tests {
                 .iter()
                 .map(|&(i, b)| {
                     let k: usize = race.entries[i].key.parse().unwrap();
-                    let mut block = ChaCha8Rng::seed_from_u64(seed ^ (b as u64 + 1) * 0x9e37);
-                    let mut own = ChaCha8Rng::seed_from_u64(
-                        seed ^ ((k as u64) << 20) ^ (b as u64 + 7) * 0x51ed,
-                    );
+                    let stream = crate::outer::stream;
+                    let mut block = ChaCha8Rng::seed_from_u64(stream(seed, b as u64));
+                    let mut own =
+                        ChaCha8Rng::seed_from_u64(stream(stream(seed, 1000 + k as u64), b as u64));
                     let g = |r: &mut ChaCha8Rng| {
                         // Irwin-Hall: a near-normal draw with sd 1.
                         (0..12).map(|_| r.random::<f64>()).sum::<f64>() - 6.0
