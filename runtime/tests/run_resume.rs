@@ -318,6 +318,13 @@ fn bad_configs_are_clear_errors() {
         .output()
         .unwrap();
     assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope: no such directory"));
+    // A directory that is not a run's says so.
+    let out = derl()
+        .args(["run", "--resume", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a `derl run` directory"));
     let _ = std::fs::remove_dir_all(&dir);
 }
