@@ -40,7 +40,7 @@ test-rust: libtorch
 python-deps: libtorch $(VENV)/.derl-requirements
 
 $(VENV)/.derl-requirements: requirements.txt
-	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	DERL_VENV=$(VENV) scripts/pip-install.sh -r requirements.txt
 	cp requirements.txt $@
 
 ## python: the `derl` Python package (PyO3 + maturin), built as a wheel and

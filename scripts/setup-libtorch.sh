@@ -13,6 +13,8 @@
 set -euo pipefail
 
 TORCH_VERSION="2.13.0"
+# The installer the venv uses (scripts/pip-install.sh uses it too).
+UV_VERSION="0.13.15"
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${DERL_VENV:-$ROOT/.venv}"
 PY="$VENV/bin/python"
@@ -33,8 +35,16 @@ if ! have_torch; then
             exit 1
         }
     fi
-    "$PY" -m pip install --quiet --disable-pip-version-check "torch==$TORCH_VERSION" >&2 || {
-        echo "setup-libtorch: pip could not install torch==$TORCH_VERSION from PyPI;" \
+    # uv (a PyPI package) downloads torch's ~3 GB of wheels in parallel: about a
+    # minute where pip takes five or more. pip installs it when uv cannot be had.
+    "$PY" -m pip install --quiet --disable-pip-version-check "uv==$UV_VERSION" >&2 \
+        || echo "setup-libtorch: could not install uv; installing torch with pip (slower)" >&2
+    if [ -x "$VENV/bin/uv" ]; then
+        "$VENV/bin/uv" pip install --quiet --python "$PY" "torch==$TORCH_VERSION" >&2
+    else
+        "$PY" -m pip install --quiet --disable-pip-version-check "torch==$TORCH_VERSION" >&2
+    fi || {
+        echo "setup-libtorch: could not install torch==$TORCH_VERSION from PyPI;" \
              "check network access to pypi.org and free disk space (about 6 GB)" >&2
         exit 1
     }
