@@ -52,6 +52,19 @@ fn train_args(cfg: &Path, out: &Path) -> Vec<String> {
     .to_vec()
 }
 
+/// `derl run CFG --out OUT --quiet` (and `extra` flags).
+fn run_quiet(cfg: &Path, out: &Path, extra: &[&str]) -> Output {
+    derl()
+        .arg("run")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
 /// A `derl run` of a few seconds: one iteration of two candidates; `extra`
 /// is appended (TOML).
 fn run_config(dir: &Path, extra: &str) -> PathBuf {
@@ -138,14 +151,7 @@ fn run_force_refuses_a_users_directory_and_a_bad_config_leaves_nothing() {
     let v = dir.join("v");
     std::fs::create_dir_all(v.join("sub")).unwrap();
     std::fs::write(v.join("sub/thesis.tex"), "x").unwrap();
-    let o = derl()
-        .arg("run")
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&v)
-        .args(["--force", "--quiet"])
-        .output()
-        .unwrap();
+    let o = run_quiet(&cfg, &v, &["--force"]);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(v.join("sub/thesis.tex").exists());
     // A config refused before training names the key and the file and
@@ -156,14 +162,7 @@ fn run_force_refuses_a_users_directory_and_a_bad_config_leaves_nothing() {
         .replace("budget = 24", "budget = 2");
     std::fs::write(&bad, t).unwrap();
     let out = dir.join("never");
-    let o = derl()
-        .arg("run")
-        .arg(&bad)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let o = run_quiet(&bad, &out, &[]);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -179,14 +178,7 @@ fn a_run_whose_inner_runs_cannot_start_fails_with_the_reason() {
     let dir = tmp("run-fail");
     let cfg = run_config(&dir, "[inner]\ncommand = [\"/nonexistent/prog\"]\n");
     let out = dir.join("out");
-    let o = derl()
-        .arg("run")
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let o = run_quiet(&cfg, &out, &[]);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -224,14 +216,7 @@ fn a_run_where_some_inner_runs_fail_says_how_many() {
         );
     std::fs::write(&cfg, t).unwrap();
     let out = dir.join("out");
-    let o = derl()
-        .arg("run")
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let o = run_quiet(&cfg, &out, &[]);
     assert!(o.status.success(), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("warning: 1 of "), "{err}");
