@@ -1,6 +1,6 @@
 //! Writing to stdout: a closed pipe ends the output quietly (`derl report
 //! … | head -1` exits 0), any other failure (a full disk) is an error that
-//! names stdout and exits 2, and nothing panics.
+//! names `<stdout>` and exits 2, as in `derlc`, and nothing panics.
 
 use std::fmt;
 use std::io::Write;
@@ -11,8 +11,17 @@ use std::process::ExitCode;
 pub struct StdoutError(pub std::io::Error);
 
 impl fmt::Display for StdoutError {
+    /// `<stdout>: No space left on device`, as `derlc` says it (the OS
+    /// error number left out).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "stdout: {}", self.0)
+        let text = self.0.to_string();
+        let reason = match self.0.raw_os_error() {
+            Some(code) => text
+                .strip_suffix(&format!(" (os error {code})"))
+                .unwrap_or(&text),
+            None => &text,
+        };
+        write!(f, "<stdout>: {reason}")
     }
 }
 
@@ -39,7 +48,7 @@ pub fn flush() -> Result<(), StdoutError> {
 }
 
 /// The exit of a command that failed with `e`: a closed pipe exits 0
-/// quietly; another stdout failure prints `error: stdout: …` and exits 2;
+/// quietly; another stdout failure prints `error: <stdout>: …` and exits 2;
 /// anything else prints the error chain and exits 1.
 pub fn exit_with(e: &anyhow::Error) -> ExitCode {
     match e.downcast_ref::<StdoutError>() {
