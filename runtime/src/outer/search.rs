@@ -827,7 +827,7 @@ mod tests {
     /// the key is what `reusable` files scores under.
     #[test]
     fn reuse_is_by_normal_form() {
-        // The default environment's domain (household: `subgoal`, `success`).
+        // The default environment's domain, which declares `subgoal` and `success`.
         let domain = crate::env::info(crate::env::registry::DEFAULT)
             .unwrap()
             .domain;
