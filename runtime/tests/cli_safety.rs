@@ -304,7 +304,8 @@ fn check_stdout(name: &str, args: &[String], full: bool) {
         assert_eq!(o.status.code(), Some(2), "{name} > /dev/full: {}", text(&o));
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
-            err.trim_end().ends_with("error: <stdout>: No space left on device"),
+            err.trim_end()
+                .ends_with("error: <stdout>: No space left on device"),
             "{name} > /dev/full: {err}"
         );
     } else {
