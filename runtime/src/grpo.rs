@@ -268,6 +268,38 @@ pub enum UpdateError {
     Torch(#[from] anyhow::Error),
 }
 
+/// Thread CPU seconds the updates spent per phase, summed over updates
+/// (zeros where the platform has no thread clock).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct UpdateCpu {
+    /// Preparing the batch's tensors, the reference's and the policy's
+    /// forward passes and the loss.
+    pub forward_s: f64,
+    /// Backward passes.
+    pub backward_s: f64,
+    /// Gradient clipping and the Adam step.
+    pub optimiser_s: f64,
+}
+
+/// A stopwatch on the calling thread's CPU clock: each [`Lap::lap`] returns
+/// the seconds since the previous one.
+struct Lap(Option<f64>);
+
+impl Lap {
+    fn start() -> Lap {
+        Lap(crate::train::thread_cpu_seconds())
+    }
+    fn lap(&mut self) -> f64 {
+        let now = crate::train::thread_cpu_seconds();
+        let d = match (self.0, now) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        };
+        self.0 = now;
+        d
+    }
+}
+
 /// The learner: the policy being trained, its frozen reference and Adam.
 pub struct Learner<P: Trainable> {
     /// The policy being trained.
@@ -275,6 +307,7 @@ pub struct Learner<P: Trainable> {
     reference: Option<P>,
     opt: nn::Optimizer,
     cfg: GrpoConfig,
+    cpu: UpdateCpu,
 }
 
 impl<P: Trainable> Learner<P> {
@@ -293,7 +326,13 @@ impl<P: Trainable> Learner<P> {
             reference,
             opt,
             cfg: cfg.clone(),
+            cpu: UpdateCpu::default(),
         })
+    }
+
+    /// Where the updates so far spent their CPU time.
+    pub fn cpu(&self) -> UpdateCpu {
+        self.cpu
     }
 
     /// One GRPO update on a batch of grouped trajectories, the policy's
@@ -313,6 +352,7 @@ impl<P: Trainable> Learner<P> {
                 batch.steps()
             )));
         }
+        let mut clock = Lap::start();
         let input = P::input(record)?;
         let old = Tensor::from_slice(&batch.logp);
         let adv_steps: Vec<f32> = step_advantages.iter().map(|a| *a as f32).collect();
@@ -349,11 +389,14 @@ impl<P: Trainable> Learner<P> {
             stats.clip_fraction += parts.clip_fraction / self.cfg.num_iterations as f64;
             stats.loss = loss;
             self.opt.zero_grad();
+            self.cpu.forward_s += clock.lap();
             parts.loss.backward();
+            self.cpu.backward_s += clock.lap();
             if self.cfg.max_grad_norm > 0.0 {
                 self.opt.clip_grad_norm(self.cfg.max_grad_norm);
             }
             self.opt.step();
+            self.cpu.optimiser_s += clock.lap();
         }
         Ok(stats)
     }

@@ -157,17 +157,52 @@ pub struct Timings {
     /// CPU seconds of the calling thread (Linux; `None` elsewhere): on a busy
     /// machine this, not wall time, is the run's cost.
     pub cpu_s: Option<f64>,
+    /// The same CPU time by phase (`None` where `cpu_s` is).
+    pub cpu_phases: Option<CpuPhases>,
 }
 
-/// CPU time of the calling thread, from `/proc/thread-self/stat` (utime +
-/// stime in clock ticks of 1/100 s, the Linux default `USER_HZ`).
+/// Thread CPU seconds of a run by phase: the profile `inner_bench` prints.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct CpuPhases {
+    /// Playing training episodes (policy forward passes and the environment).
+    pub rollout_s: f64,
+    /// Scoring trajectories with the reward.
+    pub score_s: f64,
+    /// Update: batch tensors, reference and policy forward passes, loss.
+    pub update_forward_s: f64,
+    /// Update: backward passes.
+    pub update_backward_s: f64,
+    /// Update: gradient clipping and Adam.
+    pub update_optimiser_s: f64,
+    /// Evaluation episodes.
+    pub eval_s: f64,
+}
+
+/// CPU time of the calling thread (Linux: `CLOCK_THREAD_CPUTIME_ID`, to the
+/// nanosecond, so that phases of a few milliseconds can be timed).
 pub fn thread_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    Some(ticks as f64 / 100.0)
+    #[cfg(target_os = "linux")]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec for the call's duration.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        (rc == 0).then(|| ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
+
+/// CPU seconds of the calling thread since `since` (0 without a thread clock).
+fn cpu_since(since: Option<f64>) -> f64 {
+    match (since, thread_cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => 0.0,
+    }
 }
 
 /// `summary.json`.
@@ -370,6 +405,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
     };
 
     let mut timings = Timings::default();
+    let mut phases = CpuPhases::default();
     let mut metrics = Vec::with_capacity(g.max_steps);
     let mut rewards = Vec::new();
     let mut columns = None;
@@ -380,6 +416,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
             .map(|_| env.task(Split::TRAIN, task_rng.random()))
             .collect();
         let t0 = Instant::now();
+        let c0 = thread_cpu_seconds();
         let rollout::Rollout {
             trajectories: batch,
             record,
@@ -393,15 +430,18 @@ pub fn train_in<E: Environment, P: Policy<E>>(
             &mut act_rng,
         )?;
         timings.rollout_s += t0.elapsed().as_secs_f64();
+        phases.rollout_s += cpu_since(c0);
         timings.env_steps += batch.steps() as u64;
 
         let t1 = Instant::now();
+        let c1 = thread_cpu_seconds();
         let map = match &columns {
             Some(m) => m,
             None => columns.insert(reward.columns(&batch)?),
         };
         reward.score(&batch, map, &mut rewards)?;
         timings.score_s += t1.elapsed().as_secs_f64();
+        phases.score_s += cpu_since(c1);
         if let Some(k) = rewards.iter().position(|r| !r.is_finite()) {
             return Err(TrainError::NonFinite {
                 iteration,
@@ -426,6 +466,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
         let validation_success =
             if cfg.eval.every > 0 && iteration % cfg.eval.every == 0 && iteration < g.max_steps {
                 let t3 = Instant::now();
+                let c3 = thread_cpu_seconds();
                 let v = evaluate(
                     &learner.policy,
                     Split::VALIDATION,
@@ -433,6 +474,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
                     cfg.eval.validation_tasks,
                 )?;
                 timings.eval_s += t3.elapsed().as_secs_f64();
+                phases.eval_s += cpu_since(c3);
                 Some(v.success)
             } else {
                 None
@@ -465,6 +507,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
 
     check_time(g.max_steps)?;
     let t3 = Instant::now();
+    let c3 = thread_cpu_seconds();
     let validation = evaluate(
         &learner.policy,
         Split::VALIDATION,
@@ -478,11 +521,19 @@ pub fn train_in<E: Environment, P: Policy<E>>(
         }
     }
     timings.eval_s += t3.elapsed().as_secs_f64();
+    phases.eval_s += cpu_since(c3);
     timings.total_s = start.elapsed().as_secs_f64();
     timings.cpu_s = match (cpu_start, thread_cpu_seconds()) {
         (Some(a), Some(b)) => Some(b - a),
         _ => None,
     };
+    let u = learner.cpu();
+    timings.cpu_phases = timings.cpu_s.map(|_| CpuPhases {
+        update_forward_s: u.forward_s,
+        update_backward_s: u.backward_s,
+        update_optimiser_s: u.optimiser_s,
+        ..phases
+    });
     let loop_s = timings.rollout_s + timings.score_s + timings.update_s;
     let summary = Summary {
         reward: reward.name.clone(),

@@ -7,6 +7,8 @@
 //! environment that encodes its admissible actions as feature rows
 //! ([`ActionFeatures`]) can be played by it.
 
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hash, Hasher};
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
@@ -64,39 +66,120 @@ pub struct PolicySpec {
     pub hidden: Vec<usize>,
 }
 
-/// A batch of decision points, padded to the widest one: `rows × width × features`.
+/// A batch of decision points for one forward pass: every distinct feature
+/// row once, and where its score goes among `steps × width` slots (padded to
+/// the widest decision point).
+///
+/// Why distinct rows: the MLP scores each row on its own, so a row that occurs
+/// many times (the copies of one task start in the same state; two doors the
+/// features cannot tell apart) needs scoring once — the same value, found for
+/// a fraction of the matrix products, and the backward pass sums the same
+/// gradients (in another order). Why packed: padding the feature rows to the
+/// widest step multiplied zero rows; only the scores, one float per slot, are
+/// padded now.
 #[derive(Debug)]
-pub struct Padded {
-    /// Feature rows, `[rows, width, features]`.
-    pub features: Tensor,
-    /// 0 for admissible slots, [`MASKED`] for padding, `[rows, width]`.
+pub struct Packed {
+    /// The distinct feature rows, `[unique, features]` (at least one row).
+    pub rows: Tensor,
+    /// For each slot (`steps × width`, row-major), the row it scores; padding
+    /// slots name row 0 and are masked.
+    pub index: Tensor,
+    /// 0 for admissible slots, [`MASKED`] for padding, `[steps, width]`.
     pub mask: Tensor,
-    /// Admissible actions per row.
+    /// Decision points.
+    pub steps: usize,
+    /// Slots per decision point (the most admissible actions of any).
     pub width: usize,
 }
 
-impl Padded {
-    /// Pads ragged decision points: row `i` has `counts[i]` actions whose
+/// A feature row compared and hashed by its bit pattern.
+#[derive(Clone, Copy)]
+struct Row<'a>(&'a [f32]);
+
+impl PartialEq for Row<'_> {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.len() == other.0.len()
+            && self
+                .0
+                .iter()
+                .zip(other.0)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+    }
+}
+
+impl Eq for Row<'_> {}
+
+impl Hash for Row<'_> {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        for x in self.0 {
+            state.write_u32(x.to_bits());
+        }
+    }
+}
+
+/// FxHash's multiply-rotate: the rows are short and hashed by the thousand
+/// per step, where SipHash would cost a visible share of a rollout.
+#[derive(Default)]
+struct RowHasher(u64);
+
+impl Hasher for RowHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u32(u32::from(b));
+        }
+    }
+    fn write_u32(&mut self, i: u32) {
+        self.0 = (self.0.rotate_left(5) ^ u64::from(i)).wrapping_mul(0x51_7cc1_b727_220a_95);
+    }
+}
+
+impl Packed {
+    /// Packs ragged decision points: step `i` has `counts[i]` actions whose
     /// feature rows follow each other in `flat`.
-    pub fn new(flat: &[f32], counts: &[u32], features: usize) -> Padded {
-        let rows = counts.len();
+    pub fn new(flat: &[f32], counts: &[u32], features: usize) -> Packed {
+        let steps = counts.len();
         let width = counts.iter().copied().max().unwrap_or(1).max(1) as usize;
-        let mut feats = vec![0f32; rows * width * features];
-        let mut mask = vec![MASKED; rows * width];
+        let total: usize = counts.iter().map(|&c| c as usize).sum();
+        let mut index = vec![0i64; steps * width];
+        let mut mask = vec![MASKED; steps * width];
+        let mut unique: Vec<f32> = Vec::with_capacity(flat.len());
+        let mut seen: HashMap<Row<'_>, i64, BuildHasherDefault<RowHasher>> =
+            HashMap::with_capacity_and_hasher(total, BuildHasherDefault::default());
         let mut src = 0;
         for (i, &c) in counts.iter().enumerate() {
-            let c = c as usize;
-            let n = c * features;
-            let dst = i * width * features;
-            feats[dst..dst + n].copy_from_slice(&flat[src..src + n]);
-            mask[i * width..i * width + c].fill(0.0);
-            src += n;
+            for slot in i * width..i * width + c as usize {
+                let row = Row(&flat[src..src + features]);
+                src += features;
+                let next = seen.len() as i64;
+                let k = *seen.entry(row).or_insert_with(|| {
+                    unique.extend_from_slice(row.0);
+                    next
+                });
+                index[slot] = k;
+                mask[slot] = 0.0;
+            }
         }
-        Padded {
-            features: Tensor::from_slice(&feats).view([rows as i64, width as i64, features as i64]),
-            mask: Tensor::from_slice(&mask).view([rows as i64, width as i64]),
+        let mut n = seen.len();
+        if n == 0 {
+            // No admissible action anywhere: one zero row for the masked slots to name.
+            unique.resize(features, 0.0);
+            n = 1;
+        }
+        Packed {
+            rows: Tensor::from_slice(&unique).view([n as i64, features as i64]),
+            index: Tensor::from_slice(&index),
+            mask: Tensor::from_slice(&mask).view([steps as i64, width as i64]),
+            steps,
             width,
         }
+    }
+
+    /// Distinct feature rows.
+    pub fn unique_rows(&self) -> usize {
+        self.rows.size()[0] as usize
     }
 }
 
@@ -145,9 +228,12 @@ impl ActionMlp {
         &self.spec
     }
 
-    /// Log-probabilities of every slot, `[rows, width]` (padding gets ~-1e9).
-    pub fn slot_log_probs(&self, batch: &Padded, temperature: f64) -> Tensor {
-        let logits = self.net.forward(&batch.features).squeeze_dim(-1);
+    /// Log-probabilities of every slot, `[steps, width]` (padding gets ~-1e9).
+    pub fn slot_log_probs(&self, batch: &Packed, temperature: f64) -> Tensor {
+        let scores = self.net.forward(&batch.rows).squeeze_dim(-1);
+        let logits = scores
+            .index_select(0, &batch.index)
+            .view([batch.steps as i64, batch.width as i64]);
         let logits = if temperature == 1.0 {
             logits
         } else {
@@ -160,7 +246,7 @@ impl ActionMlp {
     /// returns the chosen slots and their log-probabilities.
     pub fn sample_slots(
         &self,
-        batch: &Padded,
+        batch: &Packed,
         temperature: f64,
         greedy: bool,
         rng: &mut ChaCha8Rng,
@@ -277,10 +363,10 @@ impl Record for MlpRecord {
     }
 }
 
-/// A batch's decisions as tensors: padded feature rows and the chosen slots.
+/// A batch's decisions as tensors: packed feature rows and the chosen slots.
 #[derive(Debug)]
 pub struct MlpInput {
-    padded: Padded,
+    packed: Packed,
     chosen: Tensor,
 }
 
@@ -306,13 +392,13 @@ impl Trainable for ActionMlp {
     fn input(record: &MlpRecord) -> Result<MlpInput> {
         let chosen: Vec<i64> = record.chosen.iter().map(|&c| i64::from(c)).collect();
         Ok(MlpInput {
-            padded: Padded::new(&record.features, &record.action_counts, record.width),
+            packed: Packed::new(&record.features, &record.action_counts, record.width),
             chosen: Tensor::from_slice(&chosen).unsqueeze(1),
         })
     }
 
     fn log_probs(&self, input: &MlpInput, temperature: f64, entropy: bool) -> LogProbs {
-        let all = self.slot_log_probs(&input.padded, temperature);
+        let all = self.slot_log_probs(&input.packed, temperature);
         let chosen = all.gather(1, &input.chosen, false).squeeze_dim(1);
         // Padded slots contribute exp(-1e9) * -1e9 = 0.
         let entropy = entropy
@@ -383,7 +469,7 @@ impl<E: ActionFeatures> Policy<E> for ActionMlp {
             env.encode(&episodes[i], &admissible[i], &mut scratch.flat);
             scratch.counts.push(admissible[i].len() as u32);
         }
-        let batch = Padded::new(&scratch.flat, &scratch.counts, f);
+        let batch = Packed::new(&scratch.flat, &scratch.counts, f);
         let (slots, logps) =
             self.sample_slots(&batch, sampling.temperature, sampling.greedy, rng)?;
         if let Some(records) = records {
@@ -422,7 +508,7 @@ mod tests {
         };
         let p = ActionMlp::new(spec.clone(), 7);
         let flat = [0.1f32, 0.2, 0.3, 1.0, 0.0, 1.0, 0.5, 0.5, 0.5];
-        let batch = Padded::new(&flat, &[2, 1], 3);
+        let batch = Packed::new(&flat, &[2, 1], 3);
         let lp = Vec::<f32>::try_from(p.slot_log_probs(&batch, 1.0).flatten(0, -1)).unwrap();
         assert_eq!(lp.len(), 4);
         assert!(((lp[0].exp() + lp[1].exp()) - 1.0).abs() < 1e-5);
@@ -434,5 +520,81 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let (chosen, _) = p.sample_slots(&batch, 1.0, false, &mut rng).unwrap();
         assert_eq!(chosen[1], 0);
+    }
+
+    /// Scoring each distinct row once gives every slot the log-probability
+    /// that scoring every row gives it, and gradients as large.
+    #[test]
+    fn packed_rows_score_like_every_row() {
+        let spec = PolicySpec {
+            features: 2,
+            hidden: vec![5],
+        };
+        let p = ActionMlp::new(spec, 3);
+        // Steps of 3, 1 and 2 actions; row [1, 0] occurs three times, [0, 1] twice.
+        let flat = [
+            1.0f32, 0.0, 0.0, 1.0, 0.5, 0.5, // step 0
+            1.0, 0.0, // step 1
+            0.0, 1.0, 1.0, 0.0, // step 2
+        ];
+        let counts = [3u32, 1, 2];
+        let packed = Packed::new(&flat, &counts, 2);
+        assert_eq!(packed.unique_rows(), 3);
+        assert_eq!((packed.steps, packed.width), (3, 3));
+        let got = p.slot_log_probs(&packed, 0.7);
+        let all = p.net.forward(&Tensor::from_slice(&flat).view([6, 2]));
+        let all: Vec<f32> = Vec::try_from(all.flatten(0, -1)).unwrap();
+        let lp: Vec<f32> = Vec::try_from(got.flatten(0, -1)).unwrap();
+        let mut offset = 0;
+        for (i, &c) in counts.iter().enumerate() {
+            let s: Vec<f64> = all[offset..offset + c as usize]
+                .iter()
+                .map(|&x| f64::from(x) / 0.7)
+                .collect();
+            let lse = s.iter().map(|x| x.exp()).sum::<f64>().ln();
+            for (k, x) in s.iter().enumerate() {
+                let want = x - lse;
+                let have = f64::from(lp[i * 3 + k]);
+                assert!(
+                    (want - have).abs() < 1e-5,
+                    "step {i} slot {k}: {have} vs {want}"
+                );
+            }
+            for k in c as usize..3 {
+                assert_eq!(lp[i * 3 + k].exp(), 0.0, "padding of step {i}");
+            }
+            offset += c as usize;
+        }
+        // Gradients through the shared rows equal those through every row:
+        // the chosen slots 0, 0, 1 summed, against the same sum from `all`.
+        got.gather(1, &Tensor::from_slice(&[0i64, 0, 1]).unsqueeze(1), false)
+            .sum(Kind::Float)
+            .backward();
+        let q = ActionMlp::new(p.spec.clone(), 3);
+        let s = q
+            .net
+            .forward(&Tensor::from_slice(&flat).view([6, 2]))
+            .squeeze_dim(-1)
+            / 0.7;
+        let pick = |k: i64, from: i64, n: i64| {
+            s.get(k) - s.narrow(0, from, n).logsumexp([0i64].as_slice(), false)
+        };
+        (pick(0, 0, 3) + pick(3, 3, 1) + pick(5, 4, 2)).backward();
+        let grads = |m: &ActionMlp| {
+            let mut v: Vec<(String, Vec<f32>)> =
+                m.vs.variables()
+                    .into_iter()
+                    .map(|(k, t)| (k, Vec::try_from(t.grad().flatten(0, -1)).unwrap()))
+                    .collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        let (gp, gq) = (grads(&p), grads(&q));
+        assert!(gq.iter().any(|(_, g)| g.iter().any(|x| *x != 0.0)));
+        for ((name, a), (_, b)) in gp.iter().zip(&gq) {
+            for (x, y) in a.iter().zip(b) {
+                assert!((x - y).abs() < 1e-5, "{name}: {x} vs {y}");
+            }
+        }
     }
 }
