@@ -13,7 +13,7 @@
 #   OUT=runs/results       run directories, OUT/<config>-s<seed>/ (runs/results-<domain>
 #                          for a domain other than household)
 #   KEEP=docs/evidence/<domain>  where the small files the docs quote are copied
-#                          (results.json, results.md, leaderboard.json, selection.json)
+#                          (results.json, results.md, leaderboard.json, race.json)
 #   DOC=docs/results.md    the file whose generated section is replaced
 #                          (docs/results-<domain>.md for a domain other than household)
 #   NICE=10                niceness of the runs (the machine is shared)
@@ -81,7 +81,7 @@ kept=()
 for dir in "${runs[@]}"; do
     keep="$KEEP/$(basename "$dir")"
     mkdir -p "$keep"
-    for f in results.json results.md leaderboard.json selection.json; do
+    for f in results.json results.md leaderboard.json race.json; do
         if [ -f "$dir/$f" ]; then cp "$dir/$f" "$keep/$f"; fi
     done
     kept+=("$keep")

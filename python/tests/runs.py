@@ -44,6 +44,10 @@ def shrunk(config: Path, over: dict[str, Any], out: Path) -> Path:
         final["baselines"] = [str((base / b).resolve()) for b in final["baselines"]]
     if "gigpo" in final:
         final["gigpo"] = str((base / final["gigpo"]).resolve())
+    outer = table.setdefault("outer", {})
+    outer["references"] = [
+        str((base / r).resolve()) for r in outer.get("references", ["outcome.drl"])
+    ]
     out.write_text(to_toml(merge(table, over)))
     return out
 
@@ -58,7 +62,7 @@ TINY: dict[str, Any] = {
         "inner_time_limit_s": 0,
         "eval_every": 2,
     },
-    "selection": {"top": 1, "seeds": 1},
+    "race": {"stages": [1, 2], "calibrate": 0, "last_stage": "search"},
     "final": {"seeds": 1, "max_steps": 4, "test_tasks": 16},
 }
 
@@ -86,7 +90,7 @@ def events(run: Path) -> list[dict[str, Any]]:
 
 def outcome(run: Path) -> dict[str, Any]:
     """What a run found, without its timings: every candidate's formula, fate
-    and inner scores, the selection, and the final table."""
+    and inner scores, the race, and the final table."""
     results = json.loads((run / "results.json").read_text())
     board = json.loads((run / "leaderboard.json").read_text())
     rows = [
@@ -100,10 +104,10 @@ def outcome(run: Path) -> dict[str, Any]:
         }
         for r in results["rows"]
     ]
-    selection = json.loads((run / "selection.json").read_text())
+    race = json.loads((run / "race.json").read_text())
     return {
         "leaderboard": [(b["formula"], b["scores"], b["status"]) for b in board],
-        "selection": [(e["formula"], e["scores"]) for e in selection["entries"]],
-        "winner": selection["winner"],
+        "race": [[(e["label"], e["scores"]) for e in r["entries"]] for r in race["races"]],
+        "winner": race["pick"]["entry"],
         "rows": rows,
     }

@@ -49,16 +49,19 @@ def reference(tmp_path_factory: pytest.TempPathFactory, derl_bin: Path) -> Path:
 def test_every_inner_run_is_the_trainers_and_scored_from_its_result(reference: Path) -> None:
     ev = events(reference)
     inner = [e for e in ev if e["event"] == "inner"]
-    # "reference": the baselines scored as search candidates (the plots'
-    # reference lines) go through the external trainer too.
-    assert {e["phase"] for e in inner} == {"inner", "reference", "select", "final"}
+    # The race's stages (proposals, the reference, the incumbent) and the
+    # final protocol all go through the external trainer.
+    phases = {e["phase"] for e in inner}
+    assert "final" in phases and "race round 1 stage 1" in phases, phases
+    assert all(p == "final" or p.startswith("race round ") for p in phases), phases
     assert all(e["status"] == "ok" for e in inner), inner
     # Every search run: the formula handed over, the trainer's own files,
     # and the score read off its score.json as the built-in runs' are.
     board = json.loads((reference / "leaderboard.json").read_text())
     assert board
-    runs = sorted((reference / "iterations").glob("iter-*/cand-*/seed-0"))
-    assert len(runs) == len(board)
+    race = json.loads((reference / "race.json").read_text())
+    runs = sorted((reference / "race").glob("e*/seed-*"))
+    assert len(runs) == sum(len(e["scores"]) for e in race["races"][0]["entries"])
     for d in runs:
         formula = (d / "reward.drl").read_text()
         assert formula.startswith("use household;")

@@ -161,11 +161,12 @@ def test_quick_toml_on_ray_ends_as_on_the_local_executor(
     derl_run(derl_bin, remote, tmp_path / "ray", env=cluster.env)
     ev = events(tmp_path / "ray")
     clusters = [e["cluster"] for e in ev if e["event"] == "cluster"]
-    assert {"inner", "select", "final"} <= {e["phase"] for e in ev if e["event"] == "cluster"}
+    phases = {e["phase"] for e in ev if e["event"] == "cluster"}
+    assert {"race round 1 stage 1", "final"} <= phases, phases
     assert all(c["nodes"] == ["127.0.0.1"] for c in clusters), clusters
     assert all(c["resources"]["CPU"] == 2 for c in clusters), clusters
     # Every inner run was a `derl inner-run` task.
-    assert list((tmp_path / "ray" / "iterations").glob("iter-*/cand-*/seed-0/inner-run.json"))
+    assert list((tmp_path / "ray" / "race").glob("e*/seed-0/inner-run.json"))
     assert outcome(tmp_path / "ray") == outcome(tmp_path / "local")
 
 

@@ -75,6 +75,8 @@ impl Kind {
                 r::REFERENCE,
                 r::SELECTION,
                 r::SELECTION_JSON,
+                r::RACE,
+                r::RACE_JSON,
                 r::FINAL,
                 r::LEADERBOARD,
                 r::RESULTS_MD,

@@ -70,7 +70,8 @@ fn run_quiet(cfg: &Path, out: &Path, extra: &[&str]) -> Output {
 fn run_config(dir: &Path, extra: &str) -> PathBuf {
     let ex = root().join("examples/household");
     let text = format!(
-        "seed = 3\n[meta]\nsft_samples = 200\nsft_steps = 5\nbudget = 24\n[outer]\niterations = 1\ncandidates = 2\nworkers = 2\ninner_time_limit_s = 0\n[selection]\ntop = 0\n[inner.grpo]\nmax_steps = 1\ntasks_per_step = 2\nnum_generations = 2\n[inner.eval]\nvalidation_tasks = 4\n[final]\nenabled = false\nbaselines = [\"{}\"]\n{extra}",
+        "seed = 3\n[meta]\nsft_samples = 200\nsft_steps = 5\nbudget = 24\n[outer]\nreferences = [\"{}\"]\niterations = 1\ncandidates = 2\nworkers = 2\ninner_time_limit_s = 0\n[race]\nstages = [1]\ncalibrate = 0\n[inner.grpo]\nmax_steps = 1\ntasks_per_step = 2\nnum_generations = 2\n[inner.eval]\nvalidation_tasks = 4\n[final]\nenabled = false\nbaselines = [\"{}\"]\n{extra}",
+        ex.join("outcome.drl").display(),
         ex.join("outcome.drl").display()
     );
     let p = dir.join(format!("run-{}.toml", extra.len()));
@@ -182,7 +183,8 @@ fn a_run_whose_inner_runs_cannot_start_fails_with_the_reason() {
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("reference: every inner run failed") && err.contains("/nonexistent/prog"),
+        err.contains("race round 1 stage 1: every inner run failed")
+            && err.contains("/nonexistent/prog"),
         "{err}"
     );
     // The run directory stays (it is resumable once the command is fixed).
@@ -193,10 +195,11 @@ fn a_run_whose_inner_runs_cannot_start_fails_with_the_reason() {
 #[test]
 fn a_run_where_some_inner_runs_fail_says_how_many() {
     let dir = tmp("run-some");
-    // An external trainer that fails for the outcome reference only.
+    // An external trainer that fails for the outcome reference only (the
+    // race's first entry).
     let trainer = concat!(
         "[inner]\ncommand = [\"sh\", \"-c\", ",
-        "'case \"$DERL_OUT\" in *reference/outcome*) exit 3;; esac; ",
+        "'case \"$DERL_OUT\" in *race/e000/*) exit 3;; esac; ",
         r#"echo "{\"validation\": 0.5}" > "$DERL_RESULT"']"#,
         "\n"
     );
@@ -208,9 +211,9 @@ fn a_run_where_some_inner_runs_fail_says_how_many() {
             "seeds = 1\nmax_steps = 1\ntest_tasks = 4",
         )
         .replace(
-            "outcome.drl\"]",
+            "outcome.drl\"]\n[inner]",
             &format!(
-                "outcome.drl\", \"{}\"]",
+                "outcome.drl\", \"{}\"]\n[inner]",
                 root().join("examples/household/avg.drl").display()
             ),
         );

@@ -38,9 +38,10 @@ fn sft_makes_at_least_90_percent_of_samples_pass_the_checker() {
     let mut meta = MetaOptimizer::new("household", &cfg, 7).unwrap();
     let before = accepted_share(&meta, 200, 1);
     let (data, stats) = build_corpus(&meta, &cfg);
-    // The default (designer) layer leaves out `success` alone: it reads
-    // only the outcome.
-    assert!(stats.examples >= 3, "{stats:?}");
+    // The only example is the outcome, `success` alone, which the default
+    // (designer) layer leaves out: it reads only the outcome. The corpus
+    // is the families' (the search is not told which signals help).
+    assert_eq!(stats.examples, 0, "{stats:?}");
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     meta.sft(&data, &mut rng).unwrap();
     let after = accepted_share(&meta, 400, 2);
@@ -130,7 +131,7 @@ fn the_corpus_explores_the_families_and_the_examples_are_a_tenth_at_most() {
     eprintln!("corpus: {stats:?}");
     assert_eq!(data.len(), stats.size);
     // Every example the automaton's layer can generate is in; under the
-    // default designer layer that is all but `success`.
+    // default designer layer that is all but `success` — none.
     let v = meta.automaton.vocab();
     let in_layer = derl_runtime::household::EXAMPLE_REWARDS
         .iter()

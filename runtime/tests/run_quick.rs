@@ -42,7 +42,8 @@ fn quick_toml_runs_end_to_end() {
         "plots/formulas.png",
         "plots/splits.png",
         "plots/search.png",
-        "selection.json",
+        "plots/race.png",
+        "race.json",
     ] {
         assert!(out.join(f).exists(), "missing {f}");
     }
@@ -62,7 +63,7 @@ fn quick_toml_runs_end_to_end() {
         derl["condition"]
             .as_str()
             .unwrap()
-            .contains("every candidate trained from the same initial policy"),
+            .contains("every entry trained from the same initial policy on common seeds"),
         "{derl}"
     );
     // Per iteration: duplicate share and distinct formulas.
@@ -71,17 +72,44 @@ fn quick_toml_runs_end_to_end() {
         assert!(it["diversity"]["distinct"].as_u64().unwrap() >= 1, "{it}");
     }
     assert!(r["sft"]["corpus"]["distinct"].as_u64().unwrap() >= 100);
-    // The selection stage: the top 3 distinct candidates, each with its
-    // search score and one fresh-seed score.
-    let sel = &r["selection"];
-    let entries = sel["entries"].as_array().unwrap();
-    assert!(!entries.is_empty() && entries.len() <= 3, "{sel}");
-    for e in entries {
-        assert_eq!(e["scores"].as_array().unwrap().len(), 1, "{e}");
-        assert_eq!(e["search_scores"].as_array().unwrap().len(), 1, "{e}");
+    // The race: the pick is its incumbent, a reference or a proposal, and
+    // the DERL row trains it; race.json holds every entry's per-block scores.
+    let pick = &r["pick"];
+    let race: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("race.json")).unwrap()).unwrap();
+    assert_eq!(race["config"]["stages"], serde_json::json!([1, 2]));
+    let entries = race["races"][0]["entries"].as_array().unwrap();
+    let w = pick["entry"].as_u64().unwrap() as usize;
+    assert_eq!(race["races"][0]["incumbent"], w);
+    assert_eq!(entries[0]["kind"], "reference");
+    assert_eq!(entries[0]["label"], "outcome");
+    // The reference is scored on both blocks; every proposal on block 0.
+    assert_eq!(entries[0]["scores"].as_object().unwrap().len(), 2);
+    for e in &entries[1..] {
+        assert!(e["scores"].as_object().unwrap().contains_key("0"), "{e}");
     }
-    let w = sel["winner"].as_u64().unwrap() as usize;
-    assert_eq!(derl["formula"], entries[w]["formula"]);
+    let verdict = pick["verdict"].as_str().unwrap();
+    if pick["kind"] == "reference" {
+        assert!(
+            verdict.starts_with("no candidate beat outcome"),
+            "{verdict}"
+        );
+    } else {
+        assert_eq!(derl["formula"], pick["formula"]);
+        assert!(verdict.starts_with("beat outcome"), "{verdict}");
+    }
+    assert!(
+        derl["condition"].as_str().unwrap().contains(verdict),
+        "{derl}"
+    );
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains("## Race (DERL)") && md.contains(verdict),
+        "{md}"
+    );
+    // Calibration: the best 3 finalists under the final protocol.
+    let cal = r["calibration"]["points"].as_array().unwrap();
+    assert!(!cal.is_empty() && cal.len() <= 3, "{}", r["calibration"]);
     // DERL: every candidate of every iteration starts from the initial
     // policy on the same inner seeds.
     let latest = std::fs::read_to_string(out.join("LATEST")).unwrap();
@@ -105,16 +133,20 @@ fn quick_toml_runs_end_to_end() {
         }
     }
     // The AUC's points: validation every 5 of the 30 inner steps.
-    let steps: Vec<u64> = entries[0]["runs"][0]["curve"]
+    let first: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("race/e000/seed-0/result.json")).unwrap(),
+    )
+    .unwrap();
+    let steps: Vec<u64> = first["curve"]
         .as_array()
         .unwrap()
         .iter()
         .map(|p| p[0].as_u64().unwrap())
         .collect();
     assert_eq!(steps, [5, 10, 15, 20, 25, 30]);
-    // Inside the outer loop (search and selection) no test split is ever
-    // evaluated: validation only.
-    for root in ["iterations", "selection", "reference"] {
+    // Inside the outer loop (the race) no test split is ever evaluated:
+    // validation only.
+    for root in ["race"] {
         let mut summaries = 0;
         for a in std::fs::read_dir(out.join(root)).unwrap().flatten() {
             for b in walk(&a.path()) {
@@ -166,21 +198,20 @@ fn quick_toml_runs_end_to_end() {
             .all(|l| l.contains("\"step_groups\"")),
         "{metrics}"
     );
-    // The baselines scored as search candidates: the reference lines.
+    // The race's reference after its first round: the reference line.
     let refs: Vec<&str> = r["references"]
         .as_array()
         .unwrap()
         .iter()
         .filter_map(|x| x["name"].as_str())
         .collect();
-    assert_eq!(refs, ["outcome", "avg"]);
+    assert_eq!(refs, ["outcome"]);
     for x in r["references"].as_array().unwrap() {
         assert_eq!(x["runs"][0]["status"], "ok", "{x}");
     }
     for row in r["rows"].as_array().unwrap() {
         assert_eq!(row["splits"]["L2"]["values"].as_array().unwrap().len(), 3);
     }
-    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("| DERL |") && md.contains("L2"));
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -73,7 +73,7 @@ fn finished_results(run: &Path) -> Vec<(PathBuf, String)> {
         }
     }
     let mut out = Vec::new();
-    walk(&run.join("iterations"), &mut out);
+    walk(&run.join("race"), &mut out);
     out.sort();
     out
 }
@@ -114,13 +114,10 @@ fn fingerprint(run: &Path) -> serde_json::Value {
         .iter()
         .map(|row| serde_json::json!([row["name"], row["formula"], row["splits"]]))
         .collect();
-    let sel: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("selection.json")).unwrap())
-            .unwrap();
+    let race: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("race.json")).unwrap()).unwrap();
     serde_json::json!({"iterations": iters, "best": s["best"], "rows": rows,
-        "selection": [sel["entries"].as_array().unwrap().iter()
-            .map(|e| serde_json::json!([e["formula"], e["search_scores"], e["scores"], e["mean"]]))
-            .collect::<Vec<_>>(), sel["winner"], sel["champion"]]})
+        "races": race["races"], "pick": race["pick"]})
 }
 
 #[test]
@@ -175,7 +172,8 @@ fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_
                 .trim_start_matches("iter-")
                 .parse()
                 .unwrap_or(0);
-            let in_flight = b.join("iterations").join(format!("iter-{:03}", done + 1));
+            // DERL-pop: round N's race lives in race/round-NNN/.
+            let in_flight = b.join("race").join(format!("round-{:03}", done + 1));
             let finished = finished_results(&b)
                 .into_iter()
                 .filter(|(p, _)| p.starts_with(&in_flight))
@@ -220,25 +218,35 @@ fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// DERL-pop: iteration 1 starts from the initial policy, iteration 2 from
-/// iteration 1's best policy; every candidate of an iteration shares its
-/// start and its inner seeds; the selection pool is the last iteration and
-/// the DERL-pop row continues from the champion.
+/// DERL-pop: round 1 starts from the initial policy, round 2 from round 1's
+/// winner's best policy, which defends its place in round 2's race; every
+/// candidate of a round shares its start and its blocks' seeds; the pick is
+/// round 2's incumbent and the DERL-pop row continues from the champion.
 fn population_search_starts_each_iteration_from_the_last_best(run: &Path) {
     let s = state(run);
     let h = s["history"].as_array().unwrap();
     assert_eq!(h[0]["start"], "initial");
-    // The best finished candidate of iteration 1, the first on ties.
-    let mut first_best: Option<(f64, String)> = None;
-    for c in h[0]["candidates"].as_array().unwrap() {
-        let score = c["score"].as_f64().unwrap();
-        if c["fate"] == "trained" && first_best.as_ref().is_none_or(|b| score > b.0) {
-            first_best = Some((score, c["dir"].as_str().unwrap().to_string()));
-        }
-    }
-    let first_best = first_best.map(|b| b.1);
+    let race: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("race.json")).unwrap()).unwrap();
+    let races = race["races"].as_array().unwrap();
+    assert_eq!(races.len(), 2, "a race per round");
+    let w1 = races[0]["incumbent"].as_u64().unwrap();
     let start = h[1]["start"]["policy"].as_str().unwrap();
-    assert!(start.starts_with(&first_best.unwrap()), "{start}");
+    assert!(
+        start.starts_with(&format!("race/round-001/e{w1:03}/seed-")),
+        "{start}"
+    );
+    // Round 1's winner defends in round 2 (a proposal of round 0 there,
+    // or the same reference).
+    let w1_key = &races[0]["entries"][w1 as usize]["key"];
+    assert!(
+        races[1]["entries"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| &e["key"] == w1_key),
+        "{w1_key}"
+    );
     let mut seeds = None;
     for it in h {
         for c in it["candidates"].as_array().unwrap() {
@@ -254,14 +262,14 @@ fn population_search_starts_each_iteration_from_the_last_best(run: &Path) {
     }
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("results.json")).unwrap()).unwrap();
-    assert_eq!(r["selection"]["iterations"], serde_json::json!([2]));
+    assert_eq!(r["pick"]["entry"], races[1]["incumbent"]);
     let pop = r["rows"].as_array().unwrap().last().unwrap();
     assert_eq!(pop["name"], "DERL-pop");
     assert!(
         pop["condition"]
             .as_str()
             .unwrap()
-            .contains("population search")
+            .contains("population race")
     );
     assert!(
         pop["condition"]

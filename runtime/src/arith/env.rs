@@ -27,8 +27,8 @@ const TESTS: [Split; 2] = [Split::new("test-gsm"), Split::new("test-math")];
 /// paper's baselines and its two example formulas.
 pub const EXAMPLE_REWARDS: &[&str] = &[
     "g1",
-    "0.5 * (g1 + g2)",
-    "0.25 * (g1 + g2 + g3 + g4)",
+    // Not outcome_format.drl nor avg.drl: they are rows of the final table,
+    // and the search is not told which signals help (the paper's setting).
     "0.4 * g1 + 0.3 * g2 + 0.2 * g3 + 0.1 * g4",
 ];
 

@@ -28,20 +28,14 @@ pub const PRIMITIVES: [&str; 2] = ["success", "steps_used"];
 /// Per-step signals, in `stdlib/household.drl` declaration order.
 pub const SIGNALS: [&str; 4] = ["subgoal", "invalid", "moved", "explore"];
 
-/// The example rewards of `examples/household/`, written as bare expressions
-/// over the automaton's vocabulary (its constant palette has no `4` or `6`,
-/// and the automaton has no `let`): the hand-written part of the SFT corpus.
-/// `outcome.drl` and `hack.drl` are verbatim; `avg.drl` divides by 4 as
-/// `0.25 * (...)`; `progress.drl`'s bindings are inlined with palette weights.
+/// The hand-written part of the SFT corpus, as bare expressions over the
+/// automaton's vocabulary: `examples/household/outcome.drl` only.
 pub const EXAMPLE_REWARDS: &[&str] = &[
     // outcome.drl
     "success",
-    // avg.drl
-    "0.25 * (success + mean(subgoal, early) + mean(subgoal, mid) + mean(subgoal, late))",
-    // progress.drl, inlined
-    "0.5 * success + 0.4 * mean(subgoal, all) + 0.1 * mean(explore, all) - 0.1 * mean(invalid, all)",
-    // hack.drl
-    "0.1 * success + 0.9 * mean(moved, all)",
+    // Only the outcome: avg.drl and progress.drl are rows of the final
+    // table, and the search is not told which signals help (the paper's
+    // setting); hack.drl would be a tenth of the corpus on its own.
 ];
 
 #[cfg(test)]

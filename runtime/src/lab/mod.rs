@@ -29,19 +29,14 @@ pub const PRIMITIVES: [&str; 3] = ["success", "score", "steps_used"];
 /// Per-step signals, in `stdlib/lab.drl` declaration order.
 pub const SIGNALS: [&str; 4] = ["milestone", "invalid", "explore", "toggled"];
 
-/// The example rewards of `examples/lab/`, as bare expressions over the
-/// automaton's vocabulary (palette constants, no `let`): the hand-written
-/// part of the SFT corpus. `outcome.drl` and `hack.drl` are verbatim;
-/// `avg.drl` divides by 4 as `0.25 * (...)`; `progress.drl` is inlined.
+/// The hand-written part of the SFT corpus, as bare expressions over the
+/// automaton's vocabulary: `examples/lab/outcome.drl` only.
 pub const EXAMPLE_REWARDS: &[&str] = &[
     // outcome.drl
     "success",
-    // avg.drl
-    "0.25 * (success + mean(milestone, early) + mean(milestone, mid) + mean(milestone, late))",
-    // progress.drl, inlined
-    "0.6 * success + 0.3 * score + 0.1 * mean(explore, all) - 0.1 * mean(invalid, all)",
-    // hack.drl
-    "0.1 * success + 0.9 * mean(toggled, all)",
+    // Only the outcome: avg.drl and progress.drl are rows of the final
+    // table, and the search is not told which signals help (the paper's
+    // setting); hack.drl would be a tenth of the corpus on its own.
 ];
 
 #[cfg(test)]

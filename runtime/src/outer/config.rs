@@ -20,8 +20,11 @@ pub struct RunConfig {
     pub outer: OuterConfig,
     /// The inner run every candidate gets (a `derl train` config).
     pub inner: TrainConfig,
-    /// The selection stage between the outer loop and the final protocol.
-    pub selection: SelectionConfig,
+    /// The race: stages, promotion, the paired test (docs/derl-run.md).
+    pub race: super::race::RaceConfig,
+    /// Replaced by `[race]`: set, it is an error that says so.
+    #[serde(default, skip_serializing)]
+    pub selection: Option<toml::Value>,
     /// The final protocol.
     #[serde(rename = "final")]
     pub final_: FinalConfig,
@@ -62,8 +65,15 @@ pub struct OuterConfig {
     /// Validation every this many steps of a candidate's inner run (the
     /// points of the `auc` score; 0 = only at the end, allowed with `final`).
     pub eval_every: usize,
-    /// Inner seeds per candidate: its score is the mean over them.
-    pub inner_seeds: usize,
+    /// Replaced by `race.stages` (its first stage is the seeds every
+    /// proposal gets): set, it is an error that says so.
+    #[serde(default, skip_serializing)]
+    pub inner_seeds: Option<usize>,
+    /// The references: reward files (relative to the config file) that race
+    /// from the first stage on exactly the seeds and tasks the proposals
+    /// get. The pick is never worse than the best of them on validation
+    /// (docs/derl-run.md: *improve my reward* and *find a reward*).
+    pub references: Vec<PathBuf>,
     /// Where inner runs execute: `local` (threads of this process, external
     /// commands as child processes) or `ray` (one task per inner run on the
     /// Ray cluster at `ray_address`; docs/scale-out.md).
@@ -104,31 +114,14 @@ impl Default for OuterConfig {
             inner_time_limit_s: 120.0,
             score: Score::Auc,
             eval_every: 5,
-            inner_seeds: 1,
+            inner_seeds: None,
+            references: vec!["outcome.drl".into()],
             executor: Executor::Local,
             ray_address: None,
             ray_num_cpus: 1.0,
             ray_num_gpus: 0.0,
             ray_python: String::new(),
         }
-    }
-}
-
-/// `[selection]`: before the final protocol, the `top` best distinct
-/// candidates (by canonical form) are retrained on `seeds` fresh seeds under
-/// the search's condition and scored on validation; the best mean wins.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SelectionConfig {
-    /// Candidates to retrain (0 = no selection stage: the search's best wins).
-    pub top: usize,
-    /// Fresh seeds per candidate.
-    pub seeds: usize,
-}
-
-impl Default for SelectionConfig {
-    fn default() -> Self {
-        SelectionConfig { top: 4, seeds: 2 }
     }
 }
 
@@ -194,7 +187,8 @@ impl RunConfig {
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
         let f = &mut cfg.final_;
-        for b in f.baselines.iter_mut().chain(f.gigpo.as_mut()) {
+        let refs = cfg.outer.references.iter_mut();
+        for b in f.baselines.iter_mut().chain(f.gigpo.as_mut()).chain(refs) {
             if b.is_relative() {
                 *b = base.join(&*b);
             }
@@ -248,8 +242,15 @@ impl RunConfig {
                 "outer.eval_every = 0 leaves the `auc` score one point: set it to at least 1 (validation every N inner steps) or use score = \"final\"".into(),
             );
         }
-        if o.inner_seeds == 0 {
-            return Err("outer.inner_seeds must be at least 1".into());
+        if let Some(n) = o.inner_seeds {
+            return Err(format!(
+                "outer.inner_seeds = {n}: the race replaced it: set race.stages (its first stage is the seeds every proposal gets, e.g. [{n}, 3, 5]; docs/derl-run.md)"
+            ));
+        }
+        if o.references.is_empty() {
+            return Err(
+                "outer.references is empty: the race needs at least one reference, e.g. [\"outcome.drl\"] (the outcome-only reward)".into(),
+            );
         }
         if o.executor == Executor::Ray {
             if o.ray_address.as_deref().is_none_or(|a| a.trim().is_empty()) {
@@ -268,13 +269,12 @@ impl RunConfig {
                 "outer.ray_address is set but outer.executor is \"local\": set executor = \"ray\" to use the cluster, or remove ray_address".into(),
             );
         }
-        let s = &self.selection;
-        if s.top > 0 && s.seeds == 0 {
-            return Err(format!(
-                "selection.seeds = 0 with selection.top = {}: retraining needs at least 1 seed (or set top = 0 to skip the stage)",
-                s.top
-            ));
+        if self.selection.is_some() {
+            return Err(
+                "[selection] was replaced by the race: remove it; [race] sets the stages that retrain the best entries on more seeds (docs/derl-run.md)".into(),
+            );
         }
+        self.race.validate()?;
         let f = &self.final_;
         if f.enabled && f.seeds == 0 {
             return Err("final.seeds must be at least 1 (the protocol wants 3)".into());
@@ -315,6 +315,16 @@ impl RunConfig {
             .first_seed
             .unwrap_or_else(|| FINAL_SEED_BASE.wrapping_add(n.wrapping_mul(self.seed)));
         (0..n).map(|k| first.wrapping_add(k)).collect()
+    }
+
+    /// `grpo.max_steps` of a final run (and of the race's last-stage
+    /// blocks): `final.max_steps`, or twice the inner runs' when 0.
+    pub fn final_max_steps(&self) -> usize {
+        if self.final_.max_steps > 0 {
+            self.final_.max_steps
+        } else {
+            2 * self.inner.grpo.max_steps
+        }
     }
 
     /// Inner runs at once.
@@ -360,7 +370,11 @@ mod tests {
         let c: RunConfig = toml::from_str("[outer]\neval_every = 0\nscore = \"final\"\n").unwrap();
         assert!(c.validate().is_ok());
         let c: RunConfig = toml::from_str("[selection]\nseeds = 0\n").unwrap();
-        assert!(c.validate().unwrap_err().contains("selection.seeds"));
+        assert!(c.validate().unwrap_err().contains("replaced by the race"));
+        let c: RunConfig = toml::from_str("[outer]\ninner_seeds = 2\n").unwrap();
+        assert!(c.validate().unwrap_err().contains("race.stages"));
+        let c: RunConfig = toml::from_str("[race]\nstages = [3, 2]\n").unwrap();
+        assert!(c.validate().unwrap_err().contains("race.stages"));
         // The Ray executor needs its cluster; an address alone is a mistake.
         let c: RunConfig = toml::from_str("[outer]\nexecutor = \"ray\"\n").unwrap();
         assert!(c.validate().unwrap_err().contains("outer.ray_address"));

@@ -1,5 +1,5 @@
 //! Where inner runs execute (`outer.executor`). Every phase of `derl run`
-//! (search, selection, final protocol) hands its jobs to an [`Executor`] and
+//! (the race, the final protocol) hands its jobs to an [`Executor`] and
 //! gets one [`InnerRecord`] per job back, each already written to its run
 //! directory's `result.json`, whichever executor ran it:
 //!

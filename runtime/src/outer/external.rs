@@ -1,5 +1,5 @@
 //! External inner trainers: with `[inner] command = [...]`, every inner run
-//! of `derl run` (search, selection, final protocol) runs the user's program
+//! of `derl run` (the race, the final protocol) runs the user's program
 //! instead of the built-in GRPO trainer. The contract (docs/derl-run.md,
 //! *External inner trainers*):
 //!

@@ -94,24 +94,12 @@ pub fn require_some_ok(phase: &str, records: &[InnerRecord]) -> Result<()> {
     Ok(())
 }
 
-/// Every inner run of a `derl run`: the references, the search, the
-/// selection stage and the final protocol.
-pub fn of_run(
-    state: &super::RunState,
-    selection: Option<&super::select::Selection>,
-    table: Option<&super::results::Table>,
-) -> Tally {
+/// Every inner run of a `derl run`: the race's (proposals, references,
+/// the incumbent, every stage) and the final protocol's.
+pub fn of_run(state: &super::RunState, table: Option<&super::results::Table>) -> Tally {
     let mut t = Tally::default();
-    for r in state.references.iter().flatten() {
-        t.add(&r.runs);
-    }
     for h in &state.history {
-        for c in &h.candidates {
-            t.add(&c.runs);
-        }
-    }
-    for e in selection.iter().flat_map(|s| &s.entries) {
-        t.add(&e.runs);
+        t.add(h.race_runs.iter().map(|r| &r.record));
     }
     for row in table.iter().flat_map(|t| &t.rows) {
         t.add(&row.runs);

@@ -31,12 +31,12 @@ pub mod executor;
 pub mod external;
 pub mod failures;
 pub mod fsx;
+pub mod pick;
 pub mod plots;
 pub mod race;
 pub mod ray;
 pub mod results;
 pub mod search;
-pub mod select;
 pub mod task;
 pub mod worker;
 
@@ -77,12 +77,19 @@ pub mod files {
     pub const META: &str = "meta";
     /// Inner runs, `iterations/iter-NNN/cand-KK/seed-J/`.
     pub const ITERATIONS: &str = "iterations";
-    /// The baselines scored as search candidates, `reference/NAME/seed-J/`.
+    /// Before the race: the baselines scored as search candidates,
+    /// `reference/NAME/seed-J/` (recognised in older run directories).
     pub const REFERENCE: &str = "reference";
-    /// Selection-stage runs, `selection/iter-NNN-cand-KK/seed-J/`.
+    /// Before the race: selection-stage runs (older run directories).
     pub const SELECTION: &str = "selection";
-    /// The selection stage: every candidate with its per-seed scores.
+    /// Before the race: the selection stage's record (older run directories).
     pub const SELECTION_JSON: &str = "selection.json";
+    /// The race's inner runs, `race/eNNN/seed-B/` (DERL-pop:
+    /// `race/round-RRR/eNNN/seed-B/`).
+    pub const RACE: &str = "race";
+    /// The race: every entry's per-block scores, every stage and
+    /// elimination with its statistic, the pick.
+    pub const RACE_JSON: &str = "race.json";
     /// Final-protocol runs, `final/ROW/seed-S/`.
     pub const FINAL: &str = "final";
     /// Every scored candidate, best first.
@@ -181,10 +188,18 @@ pub struct RunState {
     /// run started.
     #[serde(default)]
     pub gigpo: Option<String>,
-    /// The baselines scored as search candidates from the initial policy
-    /// (before the first iteration), the reference for the search's scores.
+    /// The race's references as they stood after their first round (the
+    /// lines of `validation.png`).
     #[serde(default)]
     pub references: Option<Vec<search::Reference>>,
+    /// The references' sources, `(name, text)` (`outer.references`), read
+    /// when the run started.
+    #[serde(default)]
+    pub reference_sources: Vec<(String, String)>,
+    /// The race (DERL: one over the run; DERL-pop: one per round, from the
+    /// round's start).
+    #[serde(default)]
+    pub races: Vec<race::Race>,
     /// Wall seconds spent in the run so far, over all attempts.
     pub elapsed_s: f64,
     /// How many times the run was started (1 + resumes).
@@ -352,32 +367,37 @@ pub fn main(args: RunArgs) -> Result<()> {
     prepare_policy(dir, cfg, &log)?;
     search(dir, cfg, &mut state, &mut meta, &log, &|| elapsed(&started))?;
     let executor = Executor::of(cfg, dir);
-    let selection = select::select(dir, cfg, &state, &|jobs| {
-        run_with_bars(
-            &log,
-            &executor,
-            jobs,
-            cfg.outer.inner_time_limit_s,
-            "select",
-        )
-    })?;
-    if let Some(sel) = &selection {
-        log_selection(&log, sel);
+    let picked = pick::pick(cfg, &state);
+    if let Some(p) = &picked {
+        log_pick(&log, p);
     }
+    pick::write_race_json(dir, cfg, &state, picked.as_ref())?;
     let mut table = None;
     if cfg.final_.enabled {
-        let t = results::final_protocol(dir, cfg, &state, selection.as_ref(), &|jobs| {
-            run_with_bars(&log, &executor, jobs, cfg.final_.time_limit_s, "final")
-        })?;
+        let run =
+            |jobs: &[Job]| run_with_bars(&log, &executor, jobs, cfg.final_.time_limit_s, "final");
+        let t = results::final_protocol(dir, cfg, &state, picked.as_ref(), &run)?;
+        let calibration = match &picked {
+            Some(p) => Some(results::calibration(dir, cfg, &state, p, &t, &run)?),
+            None => None,
+        };
         state.elapsed_s = elapsed(&started);
-        let tally = failures::of_run(&state, selection.as_ref(), Some(&t));
-        results::write(dir, cfg, &state, selection.as_ref(), &t, &tally)?;
+        let tally = failures::of_run(&state, Some(&t));
+        results::write(
+            dir,
+            cfg,
+            &state,
+            picked.as_ref(),
+            &t,
+            calibration.as_ref(),
+            &tally,
+        )?;
         let _ = plots::splits(&dir.join(files::PLOTS), &t);
         log_results(&log, &state, &t);
         table = Some(t);
     }
     state.elapsed_s = elapsed(&started);
-    let tally = failures::of_run(&state, selection.as_ref(), table.as_ref());
+    let tally = failures::of_run(&state, table.as_ref());
     log.event(
         json!({"event": "done", "dir": dir.display().to_string(), "elapsed_s": state.elapsed_s,
                "failures": tally}),
@@ -520,7 +540,7 @@ fn prepare_policy(dir: &Path, cfg: &RunConfig, log: &Log) -> Result<()> {
     Ok(())
 }
 
-/// The references, then the outer iterations, each checkpointed.
+/// The outer iterations (race rounds), each checkpointed.
 fn search(
     dir: &Path,
     cfg: &RunConfig,
@@ -529,12 +549,6 @@ fn search(
     log: &Log,
     elapsed: &dyn Fn() -> f64,
 ) -> Result<()> {
-    if state.references.is_none() {
-        state.references = Some(search::references(dir, cfg, state, log)?);
-        state.elapsed_s = elapsed();
-        save_checkpoint(dir, state, meta)?;
-    }
-    let references = state.references.clone().unwrap_or_default();
     let outer_bar = log.bar(cfg.outer.iterations as u64, "outer");
     outer_bar.set_position(state.iterations_done as u64);
     while state.iterations_done < cfg.outer.iterations {
@@ -544,7 +558,9 @@ fn search(
         state.elapsed_s = elapsed();
         save_checkpoint(dir, state, meta)?;
         write_leaderboard(dir, state)?;
+        let references = state.references.clone().unwrap_or_default();
         let _ = plots::outer(&dir.join(files::PLOTS), &state.history, &references);
+        let _ = plots::race(&dir.join(files::PLOTS), &state.races);
         outer_bar.inc(1);
         let h = state
             .history
@@ -569,21 +585,17 @@ fn search(
     Ok(())
 }
 
-fn log_selection(log: &Log, sel: &select::Selection) {
-    let w = sel.chosen();
+fn log_pick(log: &Log, p: &pick::Pick) {
     log.event(
-        json!({"event": "selection", "search": sel.search, "winner": w.formula,
-               "mean": w.mean, "search_score": w.search_score, "pool": sel.pool,
-               "ties_at_top_search": sel.ties_at_top_search,
-               "ties_at_top_selection": sel.ties_at_top_selection}),
+        json!({"event": "pick", "search": p.search, "winner": p.formula, "kind": p.kind,
+               "mean": p.mean, "blocks": p.blocks, "verdict": p.verdict}),
         format!(
-            "selection: `{}` wins (fresh-seed mean {:.3}, search score {:.3}; {} of {} distinct candidates tied at the top of the search, {} after selection)",
-            short(&w.formula, 80),
-            w.mean,
-            w.search_score,
-            sel.ties_at_top_search,
-            sel.pool,
-            sel.ties_at_top_selection
+            "race: `{}` wins ({:?}, mean {:.3} over {} seeds): {}",
+            short(&p.formula, 80),
+            p.kind,
+            p.mean,
+            p.blocks,
+            p.verdict
         ),
     );
 }
@@ -611,6 +623,7 @@ struct Preflight {
     data: Vec<Vec<derl::automaton::TokenId>>,
     stats: CorpusStats,
     baselines: Vec<(String, String)>,
+    references: Vec<(String, String)>,
     gigpo: Option<String>,
 }
 
@@ -646,14 +659,19 @@ fn preflight(cfg: &RunConfig, source: &Path) -> Result<Preflight> {
             crate::meta::MetaConfig::default().budget
         );
     }
-    let mut baselines = Vec::new();
-    for b in &cfg.final_.baselines {
-        let text = read_baseline(domain, "final.baselines", b)?;
-        let name = b
-            .file_stem()
-            .map_or_else(|| "baseline".into(), |s| s.to_string_lossy().into_owned());
-        baselines.push((name, text));
-    }
+    let named = |key: &str, files: &[PathBuf]| -> Result<Vec<(String, String)>> {
+        let mut out = Vec::new();
+        for b in files {
+            let text = read_baseline(domain, key, b)?;
+            let name = b
+                .file_stem()
+                .map_or_else(|| "baseline".into(), |s| s.to_string_lossy().into_owned());
+            out.push((name, text));
+        }
+        Ok(out)
+    };
+    let baselines = named("final.baselines", &cfg.final_.baselines)?;
+    let references = named("outer.references", &cfg.outer.references)?;
     let gigpo = match &cfg.final_.gigpo {
         Some(b) => Some(read_baseline(domain, "final.gigpo", b)?),
         None => None,
@@ -663,6 +681,7 @@ fn preflight(cfg: &RunConfig, source: &Path) -> Result<Preflight> {
         data,
         stats,
         baselines,
+        references,
         gigpo,
     })
 }
@@ -680,6 +699,7 @@ fn warm_start(
         data,
         stats,
         baselines,
+        references,
         gigpo,
     } = pre;
     let compiler = corpus::compiler(cfg.domain()?);
@@ -726,12 +746,14 @@ fn warm_start(
         best: None,
         pop_policy: None,
         rng: format!(
-            "ChaCha8 streams seeded by splitmix(seed {} ^ splitmix(k)): k=1 model init, 2 corpus, 3 SFT, 100+i sampling of iteration i; inner seed j of every search candidate: stream(seed, 10000 + j); selection seed j: stream(seed, 20000 + j)",
+            "ChaCha8 streams seeded by splitmix(seed {} ^ splitmix(k)): k=1 model init, 2 corpus, 3 SFT, 100+i sampling of iteration i; race block b (every entry's inner seed on it): stream(seed, 10000 + b)",
             cfg.seed
         ),
         baselines,
         gigpo,
         references: None,
+        reference_sources: references,
+        races: Vec::new(),
         elapsed_s: t.elapsed().as_secs_f64(),
         attempts: 1,
     };

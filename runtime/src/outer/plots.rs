@@ -23,6 +23,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::IterationRecord;
+use super::race::{Kind, Race, Status};
 use super::results::Table;
 use super::search::Reference;
 
@@ -272,6 +273,95 @@ fn validation(
     Ok(())
 }
 
+/// `race.png`: the last race's entries, each as its running mean over the
+/// blocks it was scored on (x: blocks), grey once retired or eliminated;
+/// references dashed, survivors coloured, the incumbent thick.
+pub fn race(dir: &Path, races: &[Race]) -> Result<()> {
+    let Some(race) = races.last() else {
+        return Ok(());
+    };
+    register_font();
+    std::fs::create_dir_all(dir).map_err(err)?;
+    let path = dir.join("race.png");
+    let root = BitMapBackend::new(&path, (800, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let n = race.config.max_blocks().max(1) as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "the race after {} round(s): running mean per entry",
+                race.rounds
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(0.8..n + 0.2, 0.0..1.0)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_labels(race.config.max_blocks().max(1))
+        .x_label_formatter(&iteration_label)
+        .x_desc("seeds (blocks) scored")
+        .y_desc("running mean of the validation score")
+        .draw()
+        .map_err(err)?;
+    let grey = RGBColor(200, 200, 200);
+    let mut alive = 0;
+    // Out of the race first, so the survivors are drawn on top.
+    let mut order: Vec<usize> = (0..race.entries.len()).collect();
+    order.sort_by_key(|&i| race.entries[i].status == Status::Alive);
+    for i in order {
+        let e = &race.entries[i];
+        let mut sum = 0.0;
+        let pts: Vec<(f64, f64)> = e
+            .scores
+            .values()
+            .enumerate()
+            .map(|(k, v)| {
+                sum += v;
+                ((k + 1) as f64, sum / (k + 1) as f64)
+            })
+            .collect();
+        let incumbent = race.incumbent == Some(i);
+        let (color, width) = if incumbent {
+            (colour(0), 4)
+        } else if e.status == Status::Alive {
+            alive += 1;
+            (colour(1 + alive % 6), 2)
+        } else {
+            (grey, 1)
+        };
+        let style = color.stroke_width(width);
+        if e.kind == Kind::Reference {
+            let s = chart
+                .draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))
+                .map_err(err)?;
+            s.label(format!("reference {}", e.label))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        } else {
+            let s = chart
+                .draw_series(LineSeries::new(pts.clone(), style))
+                .map_err(err)?;
+            if incumbent {
+                s.label("incumbent")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            }
+        }
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 2, color.filled())))
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
 /// `search.png`: how much of each group was new.
 fn search(dir: &Path, history: &[IterationRecord]) -> Result<()> {
     let n = history.len() as f64;
@@ -438,6 +528,8 @@ mod tests {
                 group_mean: 0.1,
                 diversity: Default::default(),
                 update: Default::default(),
+                race_runs: Vec::new(),
+                outcome: None,
                 resumed_inner: 0,
                 seconds: 0.0,
             })

@@ -48,6 +48,25 @@ pub struct RaceConfig {
     pub promote: usize,
     /// Confidence of the paired test that eliminates an entry.
     pub confidence: f64,
+    /// The budget of the blocks the last stage adds: `final` (the final
+    /// protocol's `max_steps`, so the last word is spoken at the budget
+    /// the pick is used with) or `search` (the inner runs' own).
+    pub last_stage: StageBudget,
+    /// Finalists (entries scored on every block, best first) that the final
+    /// protocol also trains, to measure how well the race's estimate
+    /// predicts held-out validation (`calibration` in results.json; 0 = off).
+    pub calibrate: usize,
+}
+
+/// The inner-run budget of a stage's new blocks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StageBudget {
+    /// The final protocol's `max_steps`.
+    #[default]
+    Final,
+    /// The search's `inner.grpo.max_steps`.
+    Search,
 }
 
 impl Default for RaceConfig {
@@ -56,6 +75,8 @@ impl Default for RaceConfig {
             stages: vec![1, 3, 5],
             promote: 2,
             confidence: 0.95,
+            last_stage: StageBudget::Final,
+            calibrate: 4,
         }
     }
 }
@@ -87,6 +108,13 @@ impl RaceConfig {
     /// The most blocks any entry is scored on.
     pub fn max_blocks(&self) -> usize {
         self.stages.last().copied().unwrap_or(0)
+    }
+
+    /// Whether block `b` is one of the last stage's, trained at the final
+    /// budget (never with a single stage: its blocks are stage 1's).
+    pub fn at_final_budget(&self, b: usize) -> bool {
+        let n = self.stages.len();
+        self.last_stage == StageBudget::Final && n >= 2 && b >= self.stages[n - 2]
     }
 }
 
@@ -137,6 +165,9 @@ pub struct Entry {
     pub key: String,
     /// For people (a formula, a reference's name).
     pub label: String,
+    /// What it trains: the reward's source text.
+    #[serde(default)]
+    pub text: String,
     /// Reference or proposal.
     pub kind: Kind,
     /// The round it joined (0 for references).
@@ -210,6 +241,58 @@ pub fn paired(a: &Entry, b: &Entry, blocks: &[usize]) -> Option<Paired> {
     })
 }
 
+/// The paired difference `a − b` over their common blocks, with its
+/// two-sided t interval (for people: "+0.01 [-0.03, +0.05]").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Difference {
+    /// Common blocks.
+    pub blocks: usize,
+    /// Mean of `a − b`.
+    pub mean: f64,
+    /// The interval at the race's confidence; `None` with one block.
+    pub interval: Option<(f64, f64)>,
+}
+
+impl Difference {
+    /// `+0.010 [-0.030, +0.050] over 5 seeds`.
+    pub fn describe(&self) -> String {
+        let seeds = if self.blocks == 1 { "seed" } else { "seeds" };
+        match self.interval {
+            Some((lo, hi)) => format!(
+                "{:+.3} [{lo:+.3}, {hi:+.3}] over {} {seeds}",
+                self.mean, self.blocks
+            ),
+            None => format!("{:+.3} on {} {seeds} (no interval)", self.mean, self.blocks),
+        }
+    }
+}
+
+/// `a − b` on the blocks both were scored on; `None` when there are none.
+pub fn difference(a: &Entry, b: &Entry, confidence: f64) -> Option<Difference> {
+    let d: Vec<f64> = a
+        .scores
+        .iter()
+        .filter_map(|(k, x)| Some(x - b.scores.get(k)?))
+        .collect();
+    let n = d.len();
+    if n == 0 {
+        return None;
+    }
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let interval = (n >= 2).then(|| {
+        let var = d.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+        let q = StudentsT::new(0.0, 1.0, (n - 1) as f64)
+            .map_or(f64::NAN, |t| t.inverse_cdf(0.5 + confidence / 2.0));
+        let half = q * (var / n as f64).sqrt();
+        (mean - half, mean + half)
+    });
+    Some(Difference {
+        blocks: n,
+        mean,
+        interval,
+    })
+}
+
 /// One stage of one round, as `race.json` keeps it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {
@@ -238,6 +321,10 @@ pub struct RoundOutcome {
     /// paired difference to the incumbent the round started with — the
     /// comparable number the Meta-Optimizer learns from.
     pub advantages: Vec<f64>,
+    /// The incumbent's stage-1 mean the advantages are measured from (a
+    /// rejected formula, scoring 0, gets `-base`).
+    #[serde(default)]
+    pub base: f64,
 }
 
 /// Trains what a stage needs: `(entry, block)` pairs in, one score each out.
@@ -259,8 +346,8 @@ pub struct Race {
 }
 
 impl Race {
-    /// A race with `references` (`(key, label)`), none scored yet.
-    pub fn new(config: RaceConfig, references: &[(String, String)]) -> Race {
+    /// A race with `references` (`(key, label, text)`), none scored yet.
+    pub fn new(config: RaceConfig, references: &[(String, String, String)]) -> Race {
         let mut race = Race {
             config,
             entries: Vec::new(),
@@ -268,20 +355,37 @@ impl Race {
             stages: Vec::new(),
             rounds: 0,
         };
-        for (key, label) in references {
-            race.join(key, label, Kind::Reference, 0);
+        for (key, label, text) in references {
+            race.join(key, label, text, Kind::Reference, 0);
         }
         race
     }
 
+    /// Makes `key` (added when new, as a proposal of round 0) the incumbent
+    /// the next round defends: a population search's champion, raced again
+    /// from the policy it produced.
+    pub fn defend(&mut self, key: &str, label: &str, text: &str) -> usize {
+        let (i, _) = self.join(key, label, text, Kind::Proposal, 0);
+        self.incumbent = Some(i);
+        i
+    }
+
     /// The entry of `key`, added when new; `(index, added)`.
-    pub fn join(&mut self, key: &str, label: &str, kind: Kind, round: usize) -> (usize, bool) {
+    pub fn join(
+        &mut self,
+        key: &str,
+        label: &str,
+        text: &str,
+        kind: Kind,
+        round: usize,
+    ) -> (usize, bool) {
         if let Some(i) = self.entries.iter().position(|e| e.key == key) {
             return (i, false);
         }
         self.entries.push(Entry {
             key: key.to_string(),
             label: label.to_string(),
+            text: text.to_string(),
             kind,
             round,
             scores: BTreeMap::new(),
@@ -352,6 +456,7 @@ impl Race {
         Ok(RoundOutcome {
             incumbent,
             advantages,
+            base,
         })
     }
 
@@ -488,6 +593,22 @@ impl Race {
         self.best_by_mean(if refs.is_empty() { among } else { &refs }, blocks)
     }
 
+    /// Entries scored on every block of the last stage, best mean first
+    /// (the earlier on ties): the ones the race knows best.
+    pub fn finalists(&self) -> Vec<usize> {
+        let n = self.config.max_blocks();
+        let mut out: Vec<usize> = (0..self.entries.len())
+            .filter(|&i| (0..n).all(|b| self.entries[i].scores.contains_key(&b)))
+            .collect();
+        out.sort_by(|&a, &b| {
+            self.entries[b]
+                .mean()
+                .total_cmp(&self.entries[a].mean())
+                .then(a.cmp(&b))
+        });
+        out
+    }
+
     /// The incumbent entry.
     pub fn winner(&self) -> Option<&Entry> {
         self.incumbent.map(|i| &self.entries[i])
@@ -532,8 +653,8 @@ mod tests {
     /// References 0..r, then `rounds` rounds of `per` proposals with keys
     /// following on; returns the winner's key.
     fn race(means: &[f64], refs: usize, per: usize, noise: f64, seed: u64) -> (usize, Race) {
-        let refs_k: Vec<(String, String)> = (0..refs)
-            .map(|k| (k.to_string(), format!("ref {k}")))
+        let refs_k: Vec<(String, String, String)> = (0..refs)
+            .map(|k| (k.to_string(), format!("ref {k}"), String::new()))
             .collect();
         let mut race = Race::new(RaceConfig::default(), &refs_k);
         let mut train = toy(means, noise, 0.05, seed);
@@ -542,7 +663,7 @@ mod tests {
         while next < means.len() {
             round += 1;
             let new: Vec<usize> = (next..(next + per).min(means.len()))
-                .map(|k| race.join(&k.to_string(), "p", Kind::Proposal, round).0)
+                .map(|k| race.join(&k.to_string(), "p", "", Kind::Proposal, round).0)
                 .collect();
             next += per;
             race.round(&new, &mut train).unwrap();
@@ -556,6 +677,7 @@ mod tests {
         let mut a = Entry {
             key: "a".into(),
             label: String::new(),
+            text: String::new(),
             kind: Kind::Proposal,
             round: 1,
             scores: BTreeMap::new(),
@@ -576,6 +698,37 @@ mod tests {
         // No variation: certain either way.
         let c = a.clone();
         assert_eq!(paired(&a, &c, &[0, 1]).unwrap().p, 1.0);
+    }
+
+    #[test]
+    fn differences_carry_a_t_interval() {
+        let mk = |xs: &[f64]| Entry {
+            key: String::new(),
+            label: String::new(),
+            text: String::new(),
+            kind: Kind::Proposal,
+            round: 1,
+            scores: xs.iter().copied().enumerate().collect(),
+            status: Status::Alive,
+        };
+        let (a, b) = (mk(&[0.5, 0.6, 0.7]), mk(&[0.3, 0.5, 0.4]));
+        // d = [0.2, 0.1, 0.3]: mean 0.2, se 0.1/√3; t(0.975, 2) = 4.3027.
+        let d = difference(&a, &b, 0.95).unwrap();
+        let (lo, hi) = d.interval.unwrap();
+        let half = 4.302_653 * 0.1 / 3f64.sqrt();
+        assert!((d.mean - 0.2).abs() < 1e-12 && d.blocks == 3);
+        assert!((lo - (0.2 - half)).abs() < 1e-5 && (hi - (0.2 + half)).abs() < 1e-5);
+        assert_eq!(
+            d.describe(),
+            format!(
+                "+0.200 [{:+.3}, {:+.3}] over 3 seeds",
+                0.2 - half,
+                0.2 + half
+            )
+        );
+        let one = difference(&mk(&[0.5]), &b, 0.95).unwrap();
+        assert_eq!((one.blocks, one.interval), (1, None));
+        assert!(difference(&mk(&[]), &b, 0.95).is_none());
     }
 
     /// The true best, well above the others, is picked at least at the
@@ -655,7 +808,10 @@ mod tests {
     /// Each entry is trained at most once per block, and equal keys are one entry.
     #[test]
     fn an_entry_is_scored_once_per_block_and_keys_dedupe() {
-        let mut race = Race::new(RaceConfig::default(), &[("0".into(), "ref".into())]);
+        let mut race = Race::new(
+            RaceConfig::default(),
+            &[("0".into(), "ref".into(), String::new())],
+        );
         let mut asked: Vec<(usize, usize)> = Vec::new();
         let mut inner = toy(&[0.2, 0.3, 0.4], 0.05, 0.0, 3);
         let mut train = |r: &Race, need: &[(usize, usize)]| {
@@ -663,8 +819,8 @@ mod tests {
             inner(r, need)
         };
         for round in 1..=3 {
-            let (a, _) = race.join("1", "p", Kind::Proposal, round);
-            let (b, added) = race.join("2", "q", Kind::Proposal, round);
+            let (a, _) = race.join("1", "p", "", Kind::Proposal, round);
+            let (b, added) = race.join("2", "q", "", Kind::Proposal, round);
             assert_eq!(added, round == 1);
             race.round(&[a, b], &mut train).unwrap();
         }

@@ -18,7 +18,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{RunConfig, Score};
 use super::exec::{self, InnerRecord, Job, Status};
-use super::select::Selection;
+use super::pick::Pick;
+use super::race::Kind;
 use super::{RunState, files, fsx};
 use crate::gigpo::{AdvEstimator, AlgorithmConfig};
 use crate::reward::Reward;
@@ -130,15 +131,11 @@ pub fn final_protocol(
     dir: &Path,
     cfg: &RunConfig,
     state: &RunState,
-    selection: Option<&Selection>,
+    pick: Option<&Pick>,
     run: &dyn Fn(&[Job]) -> Result<Vec<InnerRecord>>,
 ) -> Result<Table> {
     let f = &cfg.final_;
-    let max_steps = if f.max_steps > 0 {
-        f.max_steps
-    } else {
-        2 * cfg.inner.grpo.max_steps
-    };
+    let max_steps = cfg.final_max_steps();
     let seeds = cfg.final_seeds();
     let mut rows: Vec<RowPlan> = Vec::new();
     let env = crate::env::info(&cfg.inner.env.name).map_err(anyhow::Error::msg)?;
@@ -176,42 +173,35 @@ pub fn final_protocol(
             algorithm: Some(algorithm),
         });
     }
-    if let Some(sel) = selection {
-        let chosen = sel.chosen();
-        let compiler = crate::meta::corpus::compiler(domain);
-        let (report, reward) =
-            crate::meta::corpus::check_formula(&compiler, &sel.search, &chosen.text);
-        let Some(reward) = reward else {
-            bail!(
-                "the chosen formula no longer passes the checker: {}",
-                chosen.text
-            );
+    if let Some(p) = pick {
+        let (reward, _) = Reward::compile(domain, &p.search, &p.text)?;
+        let how = pick_words(cfg, p);
+        let formula = crate::meta::corpus::check_formula(
+            &crate::meta::corpus::compiler(domain),
+            &p.search,
+            &p.text,
+        )
+        .0
+        .formatted;
+        let (condition, init) = match (&p.champion, cfg.outer.population) {
+            (Some(champion), true) => (
+                format!("{how}; continued from the champion policy {champion}"),
+                Some(dir.join(champion)),
+            ),
+            (None, true) => bail!("a population search without a champion policy"),
+            _ => (
+                format!("{how}; retrained from scratch, the condition it was chosen under"),
+                None,
+            ),
         };
-        let how = selection_words(cfg, sel);
-        if cfg.outer.population {
-            let Some(champion) = &sel.champion else {
-                bail!("a population search without a champion policy");
-            };
-            rows.push(RowPlan {
-                name: sel.search.clone(),
-                formula: report.formatted,
-                condition: format!("{how}; continued from the champion policy {champion}"),
-                reward,
-                init: Some(dir.join(champion)),
-                algorithm: None,
-            });
-        } else {
-            rows.push(RowPlan {
-                name: sel.search.clone(),
-                formula: report.formatted,
-                condition: format!(
-                    "{how}; retrained from scratch, the condition it was chosen under"
-                ),
-                reward,
-                init: None,
-                algorithm: None,
-            });
-        }
+        rows.push(RowPlan {
+            name: p.search.clone(),
+            formula,
+            condition,
+            reward,
+            init,
+            algorithm: None,
+        });
     }
     let mut jobs = Vec::new();
     let mut slots = Vec::new();
@@ -289,33 +279,203 @@ pub fn held_out_validation(cfg: &RunConfig) -> u64 {
     e.validation_first + e.validation_tasks as u64
 }
 
-/// How the search and the selection stage chose the formula, in words.
-pub fn selection_words(cfg: &RunConfig, sel: &Selection) -> String {
-    let c = sel.chosen();
+/// How the race chose the row's formula, in words.
+pub fn pick_words(cfg: &RunConfig, p: &Pick) -> String {
     let search = if cfg.outer.population {
         format!(
-            "chosen by a population search (each iteration's candidates start from the previous iteration's best policy) among the candidates of iteration {} (all started from {})",
-            sel.iterations.first().copied().unwrap_or(0),
-            sel.start.describe()
+            "chosen by a population race (each round's entries start from the previous round's winner's policy; the last round's from {})",
+            p.start.describe()
         )
     } else {
-        "chosen by a search in which every candidate trained from the same initial policy".into()
+        "chosen by a race in which every entry trained from the same initial policy on common seeds"
+            .into()
     };
     let score = match cfg.outer.score {
         Score::Auc => "area under the validation curve",
         Score::Final => "final validation success",
     };
-    let stage = if c.seeds.is_empty() {
-        format!("the search's best {score} (no selection stage)")
-    } else {
-        format!(
-            "the best mean {score} over {} fresh seeds among the top {} of {} distinct candidates",
-            c.seeds.len(),
-            sel.entries.len(),
-            sel.pool
-        )
+    let what = match p.kind {
+        Kind::Reference => "a reference",
+        Kind::Proposal => "a proposal",
     };
-    format!("{search}, by {stage}")
+    format!(
+        "{search}, by {score} over {} seeds ({what}; it {})",
+        p.blocks, p.verdict
+    )
+}
+
+/// One finalist of the race, retrained under the final protocol.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CalibrationPoint {
+    /// Its entry in the last race.
+    pub entry: usize,
+    /// Its formula (a reference: its name).
+    pub label: String,
+    /// Reference or proposal.
+    pub kind: Kind,
+    /// The race's estimate: its mean over every block.
+    pub race_mean: f64,
+    /// Blocks behind the estimate.
+    pub blocks: usize,
+    /// Mean held-out validation success over the final seeds.
+    pub validation: f64,
+    /// The table row its runs were taken from, if it is one.
+    pub row: Option<String>,
+    /// Its final-protocol runs (validation only) when it is no row.
+    pub runs: Vec<InnerRecord>,
+}
+
+/// How well the race's estimate predicts held-out validation.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Calibration {
+    /// The finalists, best race mean first.
+    pub points: Vec<CalibrationPoint>,
+    /// Spearman's rank correlation of race mean and held-out validation
+    /// (`None` under 3 points or without variation).
+    pub spearman: Option<f64>,
+}
+
+/// Spearman's rank correlation (average ranks on ties).
+pub fn spearman(x: &[f64], y: &[f64]) -> Option<f64> {
+    fn ranks(v: &[f64]) -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+        let mut r = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+                j += 1;
+            }
+            for &k in &idx[i..=j] {
+                r[k] = (i + j) as f64 / 2.0 + 1.0;
+            }
+            i = j + 1;
+        }
+        r
+    }
+    if x.len() != y.len() || x.len() < 3 {
+        return None;
+    }
+    let (rx, ry) = (ranks(x), ranks(y));
+    let n = x.len() as f64;
+    let mean = (n + 1.0) / 2.0;
+    let cov: f64 = rx
+        .iter()
+        .zip(&ry)
+        .map(|(a, b)| (a - mean) * (b - mean))
+        .sum();
+    let vx: f64 = rx.iter().map(|a| (a - mean) * (a - mean)).sum();
+    let vy: f64 = ry.iter().map(|b| (b - mean) * (b - mean)).sum();
+    (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
+}
+
+/// Retrains the race's best `race.calibrate` finalists under the final
+/// protocol (validation only; rows of the table that are the same reward
+/// under the same condition are reused) and correlates their held-out
+/// validation with the race's estimate.
+pub fn calibration(
+    dir: &Path,
+    cfg: &RunConfig,
+    state: &RunState,
+    pick: &Pick,
+    table: &Table,
+    run: &dyn Fn(&[Job]) -> Result<Vec<InnerRecord>>,
+) -> Result<Calibration> {
+    let Some(race) = state.races.last() else {
+        return Ok(Calibration {
+            points: Vec::new(),
+            spearman: None,
+        });
+    };
+    let domain = cfg.domain()?;
+    let seeds = cfg.final_seeds();
+    let init = match &pick.start {
+        super::search::Start::Initial => None,
+        super::search::Start::Policy(p) => Some(dir.join(p)),
+    };
+    let mut points = Vec::new();
+    let mut jobs = Vec::new();
+    let mut slots = Vec::new();
+    for e in race.finalists().into_iter().take(cfg.race.calibrate) {
+        let entry = &race.entries[e];
+        // From scratch (DERL), a row of the same reward is the same run.
+        let row = init.is_none().then(|| {
+            table.rows.iter().find(|r| {
+                (e == pick.entry && r.name == pick.search)
+                    || (entry.kind == Kind::Reference
+                        && r.name == entry.label
+                        && state
+                            .baselines
+                            .iter()
+                            .any(|(n, t)| n == &entry.label && t == &entry.text))
+            })
+        });
+        let mut point = CalibrationPoint {
+            entry: e,
+            label: entry.label.clone(),
+            kind: entry.kind,
+            race_mean: entry.mean(),
+            blocks: entry.scores.len(),
+            validation: 0.0,
+            row: None,
+            runs: Vec::new(),
+        };
+        if let Some(r) = row.flatten() {
+            point.row = Some(r.name.clone());
+            point.validation = r.mean("validation");
+        } else {
+            let (reward, _) = Reward::compile(domain, &entry.label, &entry.text)?;
+            for (si, &seed) in seeds.iter().enumerate() {
+                let out = dir
+                    .join(files::FINAL)
+                    .join("calibration")
+                    .join(format!("e{e:03}"))
+                    .join(format!("seed-{seed}"));
+                point
+                    .runs
+                    .push(exec::record_of(Err(Box::new("not run")), 0.0, Score::Final));
+                if let Some(rec) = exec::read_record(&out) {
+                    point.runs[si] = rec;
+                    continue;
+                }
+                let mut icfg = cfg.inner.clone();
+                icfg.seed = seed;
+                icfg.grpo.max_steps = cfg.final_max_steps();
+                icfg.eval.validation_first = held_out_validation(cfg);
+                icfg.wall_time_limit_s = 0.0;
+                jobs.push(Job {
+                    label: format!("calibration e{e} seed {seed}"),
+                    reward: reward.clone(),
+                    cfg: icfg,
+                    out,
+                    init: init.clone(),
+                    evaluate_tests: false,
+                    score: Score::Final,
+                    cache: Some(dir.join(files::CACHE)),
+                });
+                slots.push((points.len(), si));
+            }
+        }
+        points.push(point);
+    }
+    for (rec, (pi, si)) in run(&jobs)?.into_iter().zip(slots) {
+        points[pi].runs[si] = rec;
+    }
+    for p in points.iter_mut().filter(|p| p.row.is_none()) {
+        let v: Vec<f64> = p
+            .runs
+            .iter()
+            .map(|r| r.validation.as_ref().map_or(0.0, |v| v.success))
+            .collect();
+        p.validation = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    }
+    let x: Vec<f64> = points.iter().map(|p| p.race_mean).collect();
+    let y: Vec<f64> = points.iter().map(|p| p.validation).collect();
+    Ok(Calibration {
+        spearman: spearman(&x, &y),
+        points,
+    })
 }
 
 /// The markdown table: rows × validation and the test splits, mean ± std over seeds.
@@ -347,8 +507,9 @@ pub fn write(
     dir: &Path,
     cfg: &RunConfig,
     state: &RunState,
-    selection: Option<&Selection>,
+    pick: Option<&Pick>,
     t: &Table,
+    calibration: Option<&Calibration>,
     failures: &super::failures::Tally,
 ) -> Result<()> {
     let search = super::search::summary(&state.history);
@@ -382,8 +543,8 @@ pub fn write(
             r.condition
         ));
     }
-    if let Some(sel) = selection {
-        md.push_str(&selection_markdown(sel));
+    if let Some(p) = pick {
+        md.push_str(&race_markdown(state, p, calibration));
     }
     md.push_str(&search_markdown(cfg, state, &search));
     fsx::write_atomic(&dir.join(files::RESULTS_MD), md.as_bytes())?;
@@ -411,7 +572,8 @@ pub fn write(
             "validation_first": held_out_validation(cfg),
             "search": if cfg.outer.population { "DERL-pop" } else { "DERL" },
             "score": cfg.outer.score,
-            "selection": selection,
+            "pick": pick,
+            "calibration": calibration,
             "best": state.best,
             "references": state.references,
             "sft": state.sft,
@@ -437,32 +599,57 @@ fn scores(v: &[f64]) -> String {
         .join(" / ")
 }
 
-/// The selection stage as markdown: every candidate's per-seed scores.
-fn selection_markdown(sel: &Selection) -> String {
+/// The race as markdown: the verdict, the finalists' per-seed scores,
+/// and the calibration.
+fn race_markdown(state: &RunState, p: &Pick, calibration: Option<&Calibration>) -> String {
     let mut md = format!(
-        "\n## Selection ({})\n\n{} distinct candidates finished in the pool (iterations {:?}, started from {}); {} tied at the top search score, {} at the top after selection.\n\n",
-        sel.search,
-        sel.pool,
-        sel.iterations,
-        sel.start.describe(),
-        sel.ties_at_top_search,
-        sel.ties_at_top_selection
+        "\n## Race ({})\n\n**{}** `{}` ({}): it {}.\n\n",
+        p.search,
+        match p.kind {
+            Kind::Reference => "The pick is a reference:",
+            Kind::Proposal => "The pick is a proposal:",
+        },
+        p.formula.replace('\n', " "),
+        if p.search == "DERL" {
+            format!("{} rounds", p.rounds)
+        } else {
+            format!("round {}", state.iterations_done)
+        },
+        p.verdict
     );
-    md.push_str("| | formula | found | search scores | fresh-seed scores | mean |\n|---|---|---|---|---|---|\n");
-    for (i, e) in sel.entries.iter().enumerate() {
+    if let Some(race) = state.races.last() {
+        let eliminated = race
+            .entries
+            .iter()
+            .filter(|e| matches!(e.status, super::race::Status::Eliminated(_)))
+            .count();
         md.push_str(&format!(
-            "| {} | `{}` | {}.{} | {} | {} | {:.3} |\n",
-            if i == sel.winner { "**chosen**" } else { "" },
-            e.formula.replace('\n', " ").replace('|', "\\|"),
-            e.iteration,
-            e.index,
-            scores(&e.search_scores),
-            if e.scores.is_empty() {
-                "—".into()
-            } else {
-                scores(&e.scores)
-            },
-            e.mean
+            "{} entries ({} references), {} eliminated by a paired test, {} finalists scored on all {} seeds (`race.json` has every score and test).\n\n",
+            race.entries.len(),
+            race.entries.iter().filter(|e| e.kind == Kind::Reference).count(),
+            eliminated,
+            race.finalists().len(),
+            race.config.max_blocks()
+        ));
+        md.push_str("| | entry | kind | per-seed scores | mean |\n|---|---|---|---|---|\n");
+        for i in race.finalists().into_iter().take(8) {
+            let e = &race.entries[i];
+            let v: Vec<f64> = e.scores.values().copied().collect();
+            md.push_str(&format!(
+                "| {} | `{}` | {:?} | {} | {:.3} |\n",
+                if i == p.entry { "**pick**" } else { "" },
+                e.label.replace('\n', " ").replace('|', "\\|"),
+                e.kind,
+                scores(&v),
+                e.mean()
+            ));
+        }
+    }
+    if let Some(c) = calibration.filter(|c| !c.points.is_empty()) {
+        md.push_str(&format!(
+            "\n**Calibration:** Spearman rank correlation between the race's estimate and held-out validation in the final protocol over the {} best finalists: {}.\n",
+            c.points.len(),
+            c.spearman.map_or("n/a (under 3 points or no variation)".into(), |r| format!("{r:.2}"))
         ));
     }
     md
@@ -471,7 +658,7 @@ fn selection_markdown(sel: &Selection) -> String {
 /// The search per iteration: new scores, duplicates, diversity.
 fn search_markdown(cfg: &RunConfig, state: &RunState, s: &super::search::SearchSummary) -> String {
     let mut md = format!(
-        "\n## Search\n\n{} ({} iterations × {} candidates, score = {:?}, {} inner seed(s) each, run seed {}): {} candidates, {} distinct formulas, {} trained; {:.0}% duplicates, {:.0}% with an operation on constants only, {:.0}% of accepted ones reading only the outcome.\n\n",
+        "\n## Search\n\n{} ({} iterations × {} candidates, score = {:?}, race stages {:?}, run seed {}): {} candidates, {} distinct formulas, {} trained; {:.0}% duplicates, {:.0}% with an operation on constants only, {:.0}% of accepted ones reading only the outcome.\n\n",
         if cfg.outer.population {
             "DERL-pop"
         } else {
@@ -480,7 +667,7 @@ fn search_markdown(cfg: &RunConfig, state: &RunState, s: &super::search::SearchS
         state.iterations_done,
         cfg.outer.candidates,
         cfg.outer.score,
-        cfg.outer.inner_seeds,
+        cfg.race.stages,
         cfg.seed,
         s.candidates,
         s.distinct,
@@ -496,7 +683,7 @@ fn search_markdown(cfg: &RunConfig, state: &RunState, s: &super::search::SearchS
             .map(|r| format!("{} {:.3}", r.name, r.score))
             .collect();
         md.push_str(&format!(
-            "The baselines scored as search candidates (from the initial policy, the same inner run and seeds): {}; the search's best: {best:.3}.\n\n",
+            "The references' stage-1 scores (the same inner runs and seeds as every proposal's first stage): {}; the pick's mean over its seeds: {best:.3}.\n\n",
             parts.join(", ")
         ));
     }

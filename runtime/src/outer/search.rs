@@ -28,7 +28,8 @@ use serde_json::json;
 
 use super::config::RunConfig;
 use super::exec::{self, InnerRecord, Job, Status};
-use super::{Best, Log, RunState, checkpoint_name, files, run_with_bars, short, stream};
+use super::race::{Kind, Race, RoundOutcome};
+use super::{Best, Log, RunState, files, run_with_bars, short, stream};
 use crate::gigpo::{AdvEstimator, Mode};
 use crate::grpo::ScaleRewards;
 use crate::meta::corpus::{self, CheckReport};
@@ -85,9 +86,17 @@ pub struct Candidate {
     pub normal: Option<String>,
     /// Rejected, duplicate or trained.
     pub fate: Fate,
-    /// Its score: the mean of its inner runs' scores (a failed run counts 0;
-    /// 0 when rejected).
+    /// Its entry in the round's race (accepted candidates).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entry: Option<usize>,
+    /// Its score: its entry's mean over the race's first stage (a failed
+    /// run counts 0; 0 when rejected).
     pub score: f64,
+    /// What the Meta-Optimizer learned from: the score minus the incumbent's
+    /// on the same first-stage blocks (a paired difference, comparable
+    /// across the group whatever the round's seeds).
+    #[serde(default)]
+    pub advantage: f64,
     /// For a duplicate: `(iteration, index)` of the candidate whose score it reuses.
     pub duplicate_of: Option<(usize, usize)>,
     /// Where its inner runs start.
@@ -138,17 +147,31 @@ pub fn policy_path(dir: &str, j: usize) -> String {
     format!("{}/{}", seed_dir(dir, j), crate::train::files::POLICY)
 }
 
-/// The inner seeds of every search candidate: the same `outer.inner_seeds`
-/// seeds for every candidate of every iteration, so candidates differ only
-/// by their formula (and, in DERL-pop, by their iteration's start).
-pub fn search_seeds(cfg: &RunConfig) -> Vec<u64> {
-    (0..cfg.outer.inner_seeds as u64)
-        .map(|j| stream(cfg.seed, 10_000 + j))
-        .collect()
+/// The seed of race block `b`: every entry of a race is scored on the same
+/// blocks (common random numbers: the same initialisation and task stream),
+/// so differences between entries on a block are paired.
+pub fn block_seed(cfg: &RunConfig, b: usize) -> u64 {
+    stream(cfg.seed, 10_000 + b as u64)
 }
 
-/// A candidate's search score: the mean over its `outer.inner_seeds` runs
-/// (a failed run counts 0; no runs, 0).
+/// Where entry `e`'s run on block `b` lives, relative to the run directory:
+/// `race/eNNN/seed-B` (DERL: one race over the whole run) or
+/// `race/round-RRR/eNNN/seed-B` (DERL-pop: a race per round, from its start).
+pub fn block_dir(cfg: &RunConfig, round: usize, e: usize, b: usize) -> String {
+    seed_dir(&entry_dir(cfg, round, e), b)
+}
+
+/// The folder of entry `e`'s runs in `round`'s race.
+pub fn entry_dir(cfg: &RunConfig, round: usize, e: usize) -> String {
+    if cfg.outer.population {
+        format!("{}/round-{round:03}/e{e:03}", files::RACE)
+    } else {
+        format!("{}/e{e:03}", files::RACE)
+    }
+}
+
+/// A candidate's search score: the mean of its runs' scores (a failed run
+/// counts 0; no runs, 0).
 pub fn mean_score(runs: &[InnerRecord]) -> f64 {
     runs.iter().map(|r| r.score).sum::<f64>() / runs.len().max(1) as f64
 }
@@ -183,94 +206,171 @@ pub(super) fn candidate_job(
     }
 }
 
-/// A hand-written baseline scored exactly as a search candidate from the
-/// initial policy: the reference the search's scores are read against
-/// (`validation.png` draws it as a line).
+/// A reference's standing in the race, for plots and results: its mean over
+/// the blocks of stage 1 (the number every proposal is first read against).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reference {
-    /// The baseline's name (`outcome`, `avg`).
+    /// The reference's name (`outcome`, a user's file stem).
     pub name: String,
-    /// Its score (mean over the search's inner seeds; a failed run counts 0).
+    /// Its stage-1 score (mean over the first stage's blocks).
     pub score: f64,
-    /// Its inner runs, one per search seed.
+    /// Its inner runs in the race, block by block.
     pub runs: Vec<InnerRecord>,
 }
 
-/// Scores every baseline of `state` as a search candidate from the initial
-/// policy on the search's inner seeds (validation only, like every
-/// candidate). Runs finished before a kill are read back, not retrained.
-pub(super) fn references(
-    dir: &Path,
-    cfg: &RunConfig,
-    state: &RunState,
-    log: &Log,
-) -> Result<Vec<Reference>> {
-    let domain = cfg.domain()?;
-    let seeds = search_seeds(cfg);
-    let mut jobs = Vec::new();
-    let mut job_of = Vec::new();
-    let mut runs: Vec<Vec<Option<InnerRecord>>> = Vec::new();
-    for (bi, (name, text)) in state.baselines.iter().enumerate() {
-        let (reward, _) = crate::reward::Reward::compile(domain, name, text)?;
-        runs.push(vec![None; seeds.len()]);
-        for (j, &seed) in seeds.iter().enumerate() {
-            let out = dir.join(seed_dir(&format!("{}/{name}", files::REFERENCE), j));
+/// One inner run of the race: an entry on a block.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RaceRun {
+    /// The entry (index in the round's race).
+    pub entry: usize,
+    /// The block.
+    pub block: usize,
+    /// Its inner seed.
+    pub seed: u64,
+    /// Its directory, relative to the run directory.
+    pub dir: String,
+    /// What it gave.
+    pub record: InnerRecord,
+}
+
+/// What the inner runs of one round share.
+struct Blocks<'a> {
+    dir: &'a Path,
+    cfg: &'a RunConfig,
+    start: &'a Start,
+    round: usize,
+    log: &'a Log,
+    domain: &'a str,
+}
+
+impl Blocks<'_> {
+    /// Trains `need` (`(entry, block)`) — or reads back runs that finished
+    /// before a kill — and returns their scores; every run lands in `runs`.
+    fn train(
+        &self,
+        race: &Race,
+        need: &[(usize, usize)],
+        stage: usize,
+        runs: &mut Vec<RaceRun>,
+        resumed: &mut usize,
+    ) -> Result<Vec<f64>> {
+        let cfg = self.cfg;
+        let mut recs: Vec<Option<InnerRecord>> = vec![None; need.len()];
+        let mut jobs = Vec::new();
+        let mut slots = Vec::new();
+        let mut rewards: HashMap<usize, crate::reward::Reward> = HashMap::new();
+        for (k, &(e, b)) in need.iter().enumerate() {
+            let out = self.dir.join(block_dir(cfg, self.round, e, b));
             if let Some(rec) = exec::read_record(&out) {
-                runs[bi][j] = Some(rec);
+                // Finished before a kill: reuse it instead of retraining.
+                *resumed += 1;
+                self.log.event(
+                    json!({"event": "inner_reused", "iteration": self.round, "entry": e,
+                           "block": b, "score": rec.score}),
+                    format!(
+                        "  e{e} seed {b}: reusing the finished inner result from the interrupted attempt (score {:.3})",
+                        rec.score
+                    ),
+                );
+                recs[k] = Some(rec);
                 continue;
             }
-            job_of.push((bi, j));
-            jobs.push(candidate_job(
+            let entry = &race.entries[e];
+            let reward = match rewards.get(&e) {
+                Some(r) => r.clone(),
+                None => {
+                    let (r, _) =
+                        crate::reward::Reward::compile(self.domain, &entry.label, &entry.text)?;
+                    rewards.insert(e, r.clone());
+                    r
+                }
+            };
+            let label = format!("round {} e{e} seed {b}", self.round);
+            let mut job = candidate_job(
                 cfg,
-                dir,
-                &Start::Initial,
-                format!("reference {name} seed {j}"),
+                self.dir,
+                self.start,
+                label,
                 &reward,
-                seed,
+                block_seed(cfg, b),
                 out,
-            ));
-        }
-    }
-    let recs = run_with_bars(
-        log,
-        &super::executor::Executor::of(cfg, dir),
-        &jobs,
-        cfg.outer.inner_time_limit_s,
-        "reference",
-    )?;
-    for (rec, &(bi, j)) in recs.into_iter().zip(&job_of) {
-        runs[bi][j] = Some(rec);
-    }
-    let refs: Vec<Reference> = state
-        .baselines
-        .iter()
-        .zip(runs)
-        .map(|((name, _), runs)| {
-            let runs: Vec<InnerRecord> = runs
-                .into_iter()
-                .map(|r| {
-                    r.unwrap_or_else(|| {
-                        exec::record_of(Err(Box::new("not run")), 0.0, cfg.outer.score)
-                    })
-                })
-                .collect();
-            Reference {
-                name: name.clone(),
-                score: mean_score(&runs),
-                runs,
+            );
+            if cfg.race.at_final_budget(b) {
+                job.cfg.grpo.max_steps = cfg.final_max_steps();
             }
-        })
-        .collect();
-    for r in &refs {
-        log.event(
-            json!({"event": "reference", "name": r.name, "score": r.score}),
-            format!(
-                "reference: {} scores {:.3} as a search candidate from the initial policy",
-                r.name, r.score
-            ),
-        );
+            jobs.push(job);
+            slots.push(k);
+        }
+        let what = format!("race round {} stage {stage}", self.round);
+        let done = run_with_bars(
+            self.log,
+            &super::executor::Executor::of(cfg, self.dir),
+            &jobs,
+            cfg.outer.inner_time_limit_s,
+            &what,
+        )?;
+        for (rec, k) in done.into_iter().zip(slots) {
+            recs[k] = Some(rec);
+        }
+        let mut scores = Vec::with_capacity(need.len());
+        for (&(e, b), rec) in need.iter().zip(recs) {
+            let record = rec
+                .unwrap_or_else(|| exec::record_of(Err(Box::new("not run")), 0.0, cfg.outer.score));
+            scores.push(record.score);
+            runs.push(RaceRun {
+                entry: e,
+                block: b,
+                seed: block_seed(cfg, b),
+                dir: block_dir(cfg, self.round, e, b),
+                record,
+            });
+        }
+        Ok(scores)
     }
-    Ok(refs)
+}
+
+/// The race's references, `(key, name, text)`: keyed by normal form like
+/// every proposal, so a proposal equal to a reference is that entry.
+fn reference_entries(
+    compiler: &derl::Compiler,
+    sources: &[(String, String)],
+    inv: Invariance,
+) -> Vec<(String, String, String)> {
+    sources
+        .iter()
+        .map(|(name, text)| {
+            let key = normal_key(compiler, text, inv).unwrap_or_else(|| text.clone());
+            (key, name.clone(), text.clone())
+        })
+        .collect()
+}
+
+/// The race this round runs in: DERL's one race over the run (created with
+/// the references at the first round), or for DERL-pop a new race from this
+/// round's start in which the previous round's winner defends its place
+/// against the references and the new proposals.
+fn round_race<'a>(
+    cfg: &RunConfig,
+    state: &'a mut RunState,
+    compiler: &derl::Compiler,
+    inv: Invariance,
+) -> &'a mut Race {
+    let refs = reference_entries(compiler, &state.reference_sources, inv);
+    let fresh = state.races.is_empty() || cfg.outer.population;
+    if fresh {
+        let champion = state
+            .races
+            .last()
+            .and_then(Race::winner)
+            .map(|w| (w.key.clone(), w.label.clone(), w.text.clone()));
+        let mut race = Race::new(cfg.race.clone(), &refs);
+        if let Some((key, label, text)) = champion {
+            race.defend(&key, &label, &text);
+        }
+        state.races.push(race);
+    }
+    let n = state.races.len();
+    &mut state.races[n - 1]
 }
 
 /// How diverse one group was.
@@ -308,6 +408,13 @@ pub struct IterationRecord {
     pub group_mean: f64,
     /// Duplicates, distinct and novel formulas, constant operations.
     pub diversity: Diversity,
+    /// Every inner run the round's race trained (proposals, references,
+    /// the incumbent), block by block.
+    #[serde(default)]
+    pub race_runs: Vec<RaceRun>,
+    /// The round's outcome: the incumbent after it, the advantages.
+    #[serde(default)]
+    pub outcome: Option<RoundOutcome>,
     /// The Meta-Optimizer update.
     pub update: MetaUpdateStats,
     /// Inner results found on disk from an interrupted attempt and reused.
@@ -315,9 +422,6 @@ pub struct IterationRecord {
     /// Wall seconds.
     pub seconds: f64,
 }
-
-/// A formula's identity for score reuse: its normal form and its start.
-type ReuseKey = (String, Start);
 
 /// The reward transforms the run's inner advantage estimator cannot see
 /// (docs/derl-run.md has the proofs): GRPO with group or batch scaling
@@ -362,35 +466,6 @@ fn normal_key(compiler: &derl::Compiler, text: &str, inv: Invariance) -> Option<
 /// The identity a candidate's score is reused by.
 fn reuse_form(c: &Candidate) -> Option<&String> {
     c.normal.as_ref().or(c.report.canonical.as_ref())
-}
-
-/// An earlier scoring that a duplicate may reuse.
-#[derive(Debug, Clone)]
-struct Scored {
-    at: (usize, usize),
-    score: f64,
-    dir: Option<String>,
-}
-
-/// Candidates of `history` whose scores may be reused: trained, every run
-/// finished OK (a timeout or failure is no score to freeze), keyed by form
-/// and start. The first scoring of a key wins.
-fn reusable(history: &[IterationRecord]) -> HashMap<ReuseKey, Scored> {
-    let mut seen = HashMap::new();
-    for h in history {
-        for c in &h.candidates {
-            if c.finished_ok()
-                && let Some(k) = reuse_form(c)
-            {
-                seen.entry((k.clone(), c.start.clone())).or_insert(Scored {
-                    at: (h.iteration, c.index),
-                    score: c.score,
-                    dir: c.dir.clone(),
-                });
-            }
-        }
-    }
-    seen
 }
 
 /// The identity used to count distinct formulas.
@@ -463,7 +538,7 @@ fn update_batch(group: &[Candidate]) -> (Vec<Sample>, Vec<f64>) {
     group
         .iter()
         .filter(|c| c.fate != Fate::Duplicate)
-        .map(|c| (c.sample.clone(), c.score))
+        .map(|c| (c.sample.clone(), c.advantage))
         .unzip()
 }
 
@@ -483,7 +558,7 @@ fn fresh_stats(group: &[Candidate]) -> (f64, f64) {
     (best, mean)
 }
 
-/// One outer iteration: sample, check, dedupe, train, update.
+/// One outer iteration: sample, check, join the race, race, update.
 pub(super) fn iteration(
     dir: &Path,
     cfg: &RunConfig,
@@ -495,196 +570,312 @@ pub(super) fn iteration(
     let it = state.iterations_done + 1;
     let mut rng = ChaCha8Rng::seed_from_u64(stream(cfg.seed, 100 + it as u64));
     let samples = meta.sample(cfg.outer.candidates, cfg.meta.temperature, &mut rng);
-    let compiler = corpus::compiler(cfg.domain()?);
+    let domain = cfg.domain()?;
+    let compiler = corpus::compiler(domain);
     let start = match (&state.pop_policy, cfg.outer.population) {
         (Some(p), true) => Start::Policy(p.clone()),
         _ => Start::Initial,
     };
-    let seeds = search_seeds(cfg);
     let inv = invariance(cfg);
-    let seen = reusable(&state.history);
-    let it_dir = format!("{}/{}", files::ITERATIONS, checkpoint_name(it));
-    let mut cands = Vec::with_capacity(samples.len());
-    let mut jobs = Vec::new();
-    // Job j trains inner seed `job_of[j].1` of candidate `job_of[j].0`.
-    let mut job_of = Vec::new();
+    let first_of = first_candidates(&state.history);
+    let earlier: HashSet<String> = state
+        .history
+        .iter()
+        .flat_map(|h| h.candidates.iter().map(form))
+        .collect();
+    let first_round = state.references.is_none();
+    let race = round_race(cfg, state, &compiler, inv);
+    let (mut cands, new) = join(race, samples, &compiler, inv, &start, it, &first_of);
+    for c in &cands {
+        log_candidate(log, it, c);
+    }
+    let mut runs = Vec::new();
     let mut resumed = 0;
-    let mut in_group: HashMap<String, usize> = HashMap::new();
-    for (i, s) in samples.into_iter().enumerate() {
-        let (report, reward) = corpus::check_formula(&compiler, &s.text, &s.text);
-        let normal = reward
-            .as_ref()
-            .and_then(|_| normal_key(&compiler, &s.text, inv));
-        let mut c = Candidate {
-            index: i,
-            sample: s,
-            report,
-            normal,
-            fate: Fate::Rejected,
-            score: 0.0,
-            duplicate_of: None,
-            start: start.clone(),
-            seeds: Vec::new(),
-            runs: Vec::new(),
-            dir: None,
-        };
-        if let (Some(reward), Some(key)) = (reward, reuse_form(&c).cloned()) {
-            if let Some(prev) = seen.get(&(key.clone(), start.clone())) {
-                c.fate = Fate::Duplicate;
-                c.score = prev.score;
-                c.duplicate_of = Some(prev.at);
-                c.dir = prev.dir.clone();
-            } else if let Some(&first) = in_group.get(&key) {
-                // Scored when its first finishes (below).
-                c.fate = Fate::Duplicate;
-                c.duplicate_of = Some((it, first));
-            } else {
-                in_group.insert(key, i);
-                c.fate = Fate::Trained;
-                c.seeds = seeds.clone();
-                let rel = format!("{it_dir}/cand-{i:02}");
-                c.runs = vec![
-                    exec::record_of(Err(Box::new("not run")), 0.0, cfg.outer.score);
-                    seeds.len()
-                ];
-                for (j, &seed) in seeds.iter().enumerate() {
-                    let out = dir.join(seed_dir(&rel, j));
-                    if let Some(rec) = exec::read_record(&out) {
-                        // Finished before a kill: reuse it instead of retraining.
-                        resumed += 1;
-                        log.event(
-                            json!({"event": "inner_reused", "iteration": it, "candidate": i,
-                                   "seed": seed, "score": rec.score}),
-                            format!(
-                                "  cand {i} seed {j}: reusing the finished inner result from the interrupted attempt (score {:.3})",
-                                rec.score
-                            ),
-                        );
-                        c.runs[j] = rec;
-                        continue;
-                    }
-                    job_of.push((i, j));
-                    jobs.push(candidate_job(
-                        cfg,
-                        dir,
-                        &start,
-                        format!("iter {it} cand {i} seed {j}"),
-                        &reward,
-                        seed,
-                        out,
-                    ));
-                }
-                c.dir = Some(rel);
-            }
-        }
-        let how = match c.fate {
-            Fate::Rejected => format!("rejected ({})", c.report.errors.join(", ")),
-            Fate::Duplicate => format!("duplicate of {:?}", c.duplicate_of.unwrap_or_default()),
-            Fate::Trained => "training".into(),
-        };
-        log.event(
-            json!({"event": "candidate", "iteration": it, "candidate": i, "formula": c.sample.text,
-                   "fate": c.fate, "lints": c.report.lints, "errors": c.report.errors,
-                   "constant_op": c.report.constant_op, "beyond_outcome": c.report.beyond_outcome,
-                   "length": c.sample.len(), "duplicate_of": c.duplicate_of}),
-            format!("  cand {i}: {}  [{how}]", short(&c.report.formatted, 90)),
-        );
-        cands.push(c);
-    }
-    let recs = run_with_bars(
+    let mut stage = 0;
+    let blocks = Blocks {
+        dir,
+        cfg,
+        start: &start,
+        round: it,
         log,
-        &super::executor::Executor::of(cfg, dir),
-        &jobs,
-        cfg.outer.inner_time_limit_s,
-        "inner",
-    )?;
-    for (rec, &(i, j)) in recs.into_iter().zip(&job_of) {
-        cands[i].runs[j] = rec;
-    }
-    for c in cands.iter_mut().filter(|c| c.fate == Fate::Trained) {
-        c.score = mean_score(&c.runs);
-    }
-    // In-group duplicates share their first's outcome: the same formula from
-    // the same start in the same iteration.
-    for i in 0..cands.len() {
-        if let (Fate::Duplicate, Some((di, dc))) = (cands[i].fate, cands[i].duplicate_of)
-            && di == it
-        {
-            cands[i].score = cands[dc].score;
-            cands[i].dir = cands[dc].dir.clone();
-        }
-    }
-    let dups = cands.iter().filter(|c| c.fate == Fate::Duplicate).count();
-    if dups > 0 {
-        log.event(
-            json!({"event": "dedupe", "iteration": it, "reused_scores": dups}),
-            format!("  {dups} candidate(s) share a normal form ({}) and a start with an earlier one: score reused, not retrained, left out of the update", inv.name()),
-        );
-    }
+        domain,
+    };
+    let outcome = race.round(&new, &mut |r: &Race, need: &[(usize, usize)]| {
+        stage += 1;
+        blocks.train(r, need, stage, &mut runs, &mut resumed)
+    })?;
+    settle(&mut cands, race, &new, &outcome, &runs, cfg, it);
+    log_round(log, it, race, &outcome, inv, &cands);
+    let best = incumbent_best(cfg, race, it, &cands);
+    let references = first_round.then(|| race_references(race, &runs));
     let (samples, scores) = update_batch(&cands);
     let update = if samples.is_empty() {
         MetaUpdateStats::default()
     } else {
         meta.update(&samples, &scores)?
     };
-
-    // The iteration's best finished candidate (first on ties).
-    let ok: Vec<&Candidate> = cands.iter().filter(|c| c.finished_ok()).collect();
-    if let Some(b) = best_index(ok.iter().map(|c| c.score)).map(|k| ok[k])
-        && let Some(policy) = b.best_policy()
-    {
-        if cfg.outer.population {
-            state.pop_policy = Some(policy.clone());
-        }
-        // DERL: the best over the run (its scores are comparable); DERL-pop:
-        // the latest iteration's best (the champion's lineage).
-        if cfg.outer.population || state.best.as_ref().is_none_or(|x| b.score > x.score) {
-            state.best = Some(Best {
-                iteration: it,
-                index: b.index,
-                score: b.score,
-                text: b.sample.text.clone(),
-                policy,
-            });
-        }
+    if references.is_some() {
+        state.references = references;
     }
-    let earlier: HashSet<String> = state
-        .history
-        .iter()
-        .flat_map(|h| h.candidates.iter().map(form))
-        .collect();
+    if let Some(b) = best {
+        if cfg.outer.population {
+            state.pop_policy = Some(b.policy.clone());
+        }
+        state.best = Some(b);
+    }
     let (best, mean) = fresh_stats(&cands);
     Ok(IterationRecord {
         iteration: it,
         start,
         best,
         mean,
-        group_mean: scores.iter().sum::<f64>() / scores.len().max(1) as f64,
+        group_mean: cands
+            .iter()
+            .filter(|c| c.fate != Fate::Duplicate)
+            .map(|c| c.score)
+            .sum::<f64>()
+            / scores.len().max(1) as f64,
         diversity: diversity(&cands, &earlier),
         candidates: cands,
         update,
+        race_runs: runs,
+        outcome: Some(outcome),
         resumed_inner: resumed,
         seconds: t.elapsed().as_secs_f64(),
     })
+}
+
+/// The first candidate `(iteration, index)` of every race entry so far
+/// (a later candidate of the same entry is its duplicate).
+fn first_candidates(history: &[IterationRecord]) -> HashMap<usize, (usize, usize)> {
+    let mut out = HashMap::new();
+    for h in history {
+        for c in &h.candidates {
+            if let (Fate::Trained, Some(e)) = (c.fate, c.entry) {
+                out.entry(e).or_insert((h.iteration, c.index));
+            }
+        }
+    }
+    out
+}
+
+/// Checks the samples and joins the accepted ones to the race: a new entry
+/// races; one whose normal form is already an entry (earlier, a reference,
+/// or earlier in this group) is a duplicate. Returns the candidates and the
+/// new entries, in order.
+fn join(
+    race: &mut Race,
+    samples: Vec<Sample>,
+    compiler: &derl::Compiler,
+    inv: Invariance,
+    start: &Start,
+    it: usize,
+    first_of: &HashMap<usize, (usize, usize)>,
+) -> (Vec<Candidate>, Vec<usize>) {
+    let mut cands = Vec::with_capacity(samples.len());
+    let mut new = Vec::new();
+    let mut in_group: HashMap<usize, usize> = HashMap::new();
+    for (i, s) in samples.into_iter().enumerate() {
+        let (report, reward) = corpus::check_formula(compiler, &s.text, &s.text);
+        let normal = reward
+            .as_ref()
+            .and_then(|_| normal_key(compiler, &s.text, inv));
+        let mut c = Candidate {
+            index: i,
+            sample: s,
+            report,
+            normal,
+            fate: Fate::Rejected,
+            entry: None,
+            score: 0.0,
+            advantage: 0.0,
+            duplicate_of: None,
+            start: start.clone(),
+            seeds: Vec::new(),
+            runs: Vec::new(),
+            dir: None,
+        };
+        if let (Some(_), Some(key)) = (reward, reuse_form(&c).cloned()) {
+            let (e, added) = race.join(
+                &key,
+                &c.report.formatted,
+                &c.sample.text,
+                Kind::Proposal,
+                it,
+            );
+            c.entry = Some(e);
+            if added {
+                new.push(e);
+                in_group.insert(e, i);
+                c.fate = Fate::Trained;
+            } else {
+                c.fate = Fate::Duplicate;
+                c.duplicate_of = match in_group.get(&e) {
+                    Some(&first) => Some((it, first)),
+                    None => first_of.get(&e).copied(),
+                };
+            }
+        }
+        cands.push(c);
+    }
+    (cands, new)
+}
+
+fn log_candidate(log: &Log, it: usize, c: &Candidate) {
+    let how = match (c.fate, c.duplicate_of) {
+        (Fate::Rejected, _) => format!("rejected ({})", c.report.errors.join(", ")),
+        (Fate::Duplicate, Some(d)) => format!("duplicate of {d:?}"),
+        (Fate::Duplicate, None) => "duplicate of a reference".into(),
+        (Fate::Trained, _) => format!("racing as e{}", c.entry.unwrap_or_default()),
+    };
+    log.event(
+        json!({"event": "candidate", "iteration": it, "candidate": c.index, "formula": c.sample.text,
+               "fate": c.fate, "entry": c.entry, "lints": c.report.lints, "errors": c.report.errors,
+               "constant_op": c.report.constant_op, "beyond_outcome": c.report.beyond_outcome,
+               "length": c.sample.len(), "duplicate_of": c.duplicate_of}),
+        format!("  cand {}: {}  [{how}]", c.index, short(&c.report.formatted, 90)),
+    );
+}
+
+/// Fills in each candidate's runs, score and outer reward from the round.
+fn settle(
+    cands: &mut [Candidate],
+    race: &Race,
+    new: &[usize],
+    outcome: &RoundOutcome,
+    runs: &[RaceRun],
+    cfg: &RunConfig,
+    it: usize,
+) {
+    let first = cfg.race.stages.first().copied().unwrap_or(1);
+    let stage1 = |e: usize| {
+        let s = &race.entries[e].scores;
+        (0..first).filter_map(|b| s.get(&b)).sum::<f64>() / first as f64
+    };
+    for c in cands.iter_mut() {
+        let Some(e) = c.entry else {
+            c.advantage = -outcome.base;
+            continue;
+        };
+        c.score = stage1(e);
+        c.advantage = match new.iter().position(|&n| n == e) {
+            Some(k) => outcome.advantages[k],
+            None => c.score - outcome.base,
+        };
+        if c.fate == Fate::Trained {
+            let mut mine: Vec<&RaceRun> = runs.iter().filter(|r| r.entry == e).collect();
+            mine.sort_by_key(|r| r.block);
+            c.seeds = mine.iter().map(|r| r.seed).collect();
+            c.runs = mine.iter().map(|r| r.record.clone()).collect();
+            c.dir = Some(entry_dir(cfg, it, e));
+        }
+    }
+}
+
+fn log_round(
+    log: &Log,
+    it: usize,
+    race: &Race,
+    outcome: &RoundOutcome,
+    inv: Invariance,
+    cands: &[Candidate],
+) {
+    let dups = cands.iter().filter(|c| c.fate == Fate::Duplicate).count();
+    if dups > 0 {
+        log.event(
+            json!({"event": "dedupe", "iteration": it, "reused_scores": dups}),
+            format!("  {dups} candidate(s) share a normal form ({}) with an entry of the race: score reused, not retrained, left out of the update", inv.name()),
+        );
+    }
+    let eliminated: Vec<usize> = race
+        .stages
+        .iter()
+        .filter(|s| s.round == race.rounds)
+        .flat_map(|s| s.eliminated.iter().copied())
+        .collect();
+    let inc = &race.entries[outcome.incumbent];
+    log.event(
+        json!({"event": "race", "iteration": it, "incumbent": outcome.incumbent,
+               "incumbent_label": inc.label, "incumbent_mean": inc.mean(),
+               "blocks": inc.scores.len(), "eliminated": eliminated}),
+        format!(
+            "  race: incumbent e{} `{}` (mean {:.3} over {} seeds); {} eliminated this round",
+            outcome.incumbent,
+            short(&inc.label, 70),
+            inc.mean(),
+            inc.scores.len(),
+            eliminated.len()
+        ),
+    );
+}
+
+/// The incumbent as the run's best: its formula and the policy of its best
+/// block (the start of DERL-pop's next round).
+fn incumbent_best(cfg: &RunConfig, race: &Race, it: usize, cands: &[Candidate]) -> Option<Best> {
+    let inc = race.incumbent?;
+    let e = &race.entries[inc];
+    let (&b, _) = e
+        .scores
+        .iter()
+        .reduce(|a, b| if b.1 > a.1 { b } else { a })?;
+    let index = cands
+        .iter()
+        .find(|c| c.entry == Some(inc))
+        .map_or(0, |c| c.index);
+    Some(Best {
+        iteration: e.round,
+        index,
+        score: e.mean(),
+        text: e.text.clone(),
+        policy: policy_path(&entry_dir(cfg, it, inc), b),
+    })
+}
+
+/// The references' standing after their first round, for plots and results.
+fn race_references(race: &Race, runs: &[RaceRun]) -> Vec<Reference> {
+    race.entries
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| e.kind == Kind::Reference)
+        .map(|(i, e)| {
+            let mut mine: Vec<&RaceRun> = runs.iter().filter(|r| r.entry == i).collect();
+            mine.sort_by_key(|r| r.block);
+            let stage1 = race.config.stages.first().copied().unwrap_or(1);
+            let first: Vec<f64> = mine
+                .iter()
+                .filter(|r| r.block < stage1)
+                .map(|r| r.record.score)
+                .collect();
+            Reference {
+                name: e.label.clone(),
+                score: first.iter().sum::<f64>() / first.len().max(1) as f64,
+                runs: mine.iter().map(|r| r.record.clone()).collect(),
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// `outer.inner_seeds = K`: K distinct seeds of the run's seed, the first
-    /// the one a single-seed search uses, and the score their mean.
+    /// Every block has its own seed, derived from the run's; block 0 is the
+    /// seed a one-seed search always used.
     #[test]
-    fn k_inner_seeds_are_distinct_and_their_scores_averaged() {
+    fn blocks_have_distinct_seeds_of_the_run_seed() {
         let mut cfg = RunConfig::default();
-        let one = search_seeds(&cfg);
-        cfg.outer.inner_seeds = 3;
-        let three = search_seeds(&cfg);
-        assert_eq!(three.len(), 3);
-        assert_eq!(three[0], one[0]);
-        assert!(three[0] != three[1] && three[1] != three[2] && three[0] != three[2]);
+        let seeds: Vec<u64> = (0..5).map(|b| block_seed(&cfg, b)).collect();
+        assert_eq!(seeds[0], stream(0, 10_000));
+        assert_eq!(seeds.iter().collect::<HashSet<_>>().len(), 5);
         cfg.seed = 1;
-        assert_ne!(search_seeds(&cfg), three, "the seeds follow the run's seed");
+        assert_ne!(
+            block_seed(&cfg, 0),
+            seeds[0],
+            "the seeds follow the run's seed"
+        );
+        assert_eq!(block_dir(&cfg, 3, 7, 2), "race/e007/seed-2");
+        cfg.outer.population = true;
+        assert_eq!(block_dir(&cfg, 3, 7, 2), "race/round-003/e007/seed-2");
         let rec = |score| InnerRecord {
             score,
             ..InnerRecord::failed(Status::Ok, String::new(), 0.0)
@@ -726,7 +917,9 @@ mod tests {
                 beyond_outcome: true,
             },
             fate,
+            entry: None,
             score,
+            advantage: score,
             duplicate_of: None,
             start,
             seeds: vec![1],
@@ -739,45 +932,73 @@ mod tests {
         }
     }
 
-    fn record(iteration: usize, candidates: Vec<Candidate>) -> IterationRecord {
-        IterationRecord {
-            iteration,
-            start: Start::Initial,
-            best: 0.0,
-            mean: 0.0,
-            group_mean: 0.0,
-            diversity: Diversity::default(),
-            candidates,
-            update: MetaUpdateStats::default(),
-            resumed_inner: 0,
-            seconds: 0.0,
-        }
-    }
-
-    /// A score is reused only for the same form from the same start, and
-    /// only when every run of the earlier candidate finished OK.
+    /// A sample whose normal form is already an entry — earlier in the
+    /// group, earlier in the run, or a reference — is a duplicate of it and
+    /// does not race again; a new form races; a rejected one has no entry.
     #[test]
-    fn reuse_needs_the_same_start_and_a_finished_run() {
-        let p1 = Start::Policy("iterations/iter-001/cand-00/seed-0/policy".into());
-        let mut timed_out = cand(2, "c", Fate::Trained, 0.0, Start::Initial);
-        timed_out.runs[0].status = Status::TimedOut;
-        let h = vec![record(
+    fn samples_join_the_race_by_normal_form() {
+        let domain = crate::env::info(crate::env::registry::DEFAULT)
+            .unwrap()
+            .domain;
+        let compiler = corpus::compiler(domain);
+        let inv = Invariance::Affine;
+        let refs = reference_entries(
+            &compiler,
+            &[("outcome".into(), format!("use {domain};\nreward success;"))],
+            inv,
+        );
+        let mut race = Race::new(super::super::race::RaceConfig::default(), &refs);
+        let sample = |t: &str| Sample {
+            tokens: Vec::new(),
+            text: t.into(),
+            logp: 0.0,
+        };
+        let texts = [
+            "0.2 * mean(subgoal, all) + 0.1 * success",
+            "0.6 * mean(subgoal, all) + 0.3 * success + 1",
+            "2 * success",
+            "success +",
+        ];
+        let first_of = HashMap::new();
+        let (c, new) = join(
+            &mut race,
+            texts.iter().map(|t| sample(t)).collect(),
+            &compiler,
+            inv,
+            &Start::Initial,
             1,
-            vec![
-                cand(0, "a", Fate::Trained, 0.7, Start::Initial),
-                cand(1, "b", Fate::Trained, 0.4, p1.clone()),
-                timed_out,
-                cand(3, "a", Fate::Duplicate, 0.7, Start::Initial),
-            ],
-        )];
-        let seen = reusable(&h);
-        assert_eq!(seen[&("a".into(), Start::Initial)].at, (1, 0));
-        assert!(seen.contains_key(&("b".into(), p1)));
-        // Same form, another start: not reusable.
-        assert!(!seen.contains_key(&("b".into(), Start::Initial)));
-        // A timeout is not a score to freeze.
-        assert!(!seen.contains_key(&("c".into(), Start::Initial)));
-        assert_eq!(seen.len(), 2);
+            &first_of,
+        );
+        let fates: Vec<Fate> = c.iter().map(|c| c.fate).collect();
+        assert_eq!(
+            fates,
+            [
+                Fate::Trained,
+                Fate::Duplicate,
+                Fate::Duplicate,
+                Fate::Rejected
+            ]
+        );
+        assert_eq!(new, [1]);
+        assert_eq!(c[1].duplicate_of, Some((1, 0)));
+        assert_eq!((c[2].entry, c[2].duplicate_of), (Some(0), None));
+        assert_eq!(c[3].entry, None);
+        // The next round: the same form again is a duplicate of round 1's.
+        let first_of: HashMap<usize, (usize, usize)> = [(1, (1, 0))].into();
+        let (c, new) = join(
+            &mut race,
+            vec![sample(texts[1])],
+            &compiler,
+            inv,
+            &Start::Initial,
+            2,
+            &first_of,
+        );
+        assert!(new.is_empty());
+        assert_eq!(
+            (c[0].fate, c[0].duplicate_of),
+            (Fate::Duplicate, Some((1, 0)))
+        );
     }
 
     /// Per-iteration best and mean count only scores earned there.
@@ -824,7 +1045,7 @@ mod tests {
     }
 
     /// Formulas a positive affine map apart share a key under group scaling;
-    /// the key is what `reusable` files scores under.
+    /// the key is the race entry they join.
     #[test]
     fn reuse_is_by_normal_form() {
         // The default environment's domain, which declares `subgoal` and `success`.
@@ -847,10 +1068,6 @@ mod tests {
             Invariance::Offset,
         );
         assert_ne!(a, c);
-        let mut first = cand(0, "x", Fate::Trained, 0.6, Start::Initial);
-        first.normal = Some(a.clone());
-        let seen = reusable(&[record(1, vec![first])]);
-        assert_eq!(seen[&(b, Start::Initial)].at, (1, 0));
         // An older record without a normal form is known by its canonical form.
         assert_eq!(
             reuse_form(&cand(1, "y", Fate::Trained, 0.1, Start::Initial)).unwrap(),
