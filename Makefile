@@ -11,8 +11,12 @@ FUZZ_UNIT_TIMEOUT ?= 2
 # `cargo fuzz` needs nightly features: a nightly toolchain if present, else bootstrap.
 FUZZ = $(shell rustup toolchain list 2>/dev/null | grep -q nightly && echo "cargo +nightly fuzz" || echo "RUSTC_BOOTSTRAP=1 cargo fuzz")
 FUZZ_TARGETS = parse jit_diff automaton
+# Each long step prints its wall and CPU time ("[test-rust] 612.3 s wall, ...")
+# so a CI log shows where `make test` spends its time.
+TIMED = TIMEFORMAT='[$(1)] %R s wall, %U s user, %S s sys'; time
+TIME = $(call TIMED,$@)
 
-.PHONY: all build derlc derl-bin test test-rust test-python python python-deps python-lint bench-python test-long demo results bench baselines fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
+.PHONY: all build derlc derl-bin test test-build test-rust test-python test-python-run python python-deps python-lint bench-python test-long demo results bench baselines fuzz fuzz-smoke soundness lint fmt libtorch cargo-fuzz clean
 
 all: build
 
@@ -24,43 +28,63 @@ libtorch:
 build: libtorch
 	$(TORCH_ENV) cargo build --release --workspace
 
-## derlc: the compiler alone (needs no libtorch)
+## derlc: the compiler alone (needs no libtorch). `--workspace` resolves the
+## dependencies' features as the test build does (python/Cargo.toml lists the
+## ones dev-dependencies add), so after `make test-rust` nothing is recompiled.
 derlc:
-	cargo build --release -p derl --bin derlc
+	cargo build --release --workspace --bin derlc
 
 ## test: the whole suite: unit, integration, property, snapshot tests, the Python
-## package's tests and a short fuzz run
-test: test-rust test-python fuzz-smoke
+## package's tests and a short fuzz run. In two stages: every cargo build of the
+## workspace first (test-build), then the Rust tests, the Python tests and the
+## fuzz smoke side by side, since most of them keep only one core busy (torch
+## at one thread, one derl run at a time); each one's output is printed whole
+## when it ends. `make test-rust`, `test-python`, `fuzz-smoke` run one alone.
+test: test-build
+	$(MAKE) --no-print-directory -j3 --output-sync=target test-rust test-python-run fuzz-smoke
+
+## test-build: the test binaries, derlc, derl and the Python package, each
+## crate compiled once (see derlc); cargo is not run again while tests run
+test-build: libtorch python-deps
+	$(TIME) $(TORCH_ENV) cargo test --workspace --release --no-run
+	$(MAKE) --no-print-directory python derlc derl-bin
 
 test-rust: libtorch
-	$(TORCH_ENV) cargo test --workspace --release
+	$(TIME) $(TORCH_ENV) cargo test --workspace --release
 
 ## python-deps: the pinned packages of requirements.txt in .venv, when missing
 ## (a stamp in the venv records which requirements it holds)
 python-deps: libtorch $(VENV)/.derl-requirements
 
 $(VENV)/.derl-requirements: requirements.txt
-	DERL_VENV=$(VENV) scripts/pip-install.sh -r requirements.txt
+	$(call TIMED,python-deps) DERL_VENV=$(VENV) scripts/pip-install.sh -r requirements.txt
 	cp requirements.txt $@
 
 ## python: the `derl` Python package (PyO3 + maturin), built as a wheel and
-## installed into .venv
+## installed into .venv. maturin builds in the workspace's target/ and, since
+## python/Cargo.toml enables the features the test build enables, compiles only
+## pyo3, numpy and the extension after `make test-rust`.
 python: python-deps
 	rm -f target/wheels/derl-*.whl
-	$(TORCH_ENV) maturin build --release --quiet -m python/Cargo.toml -i $(VENV)/bin/python --out target/wheels
+	$(TIME) $(TORCH_ENV) maturin build --release --quiet -m python/Cargo.toml -i $(VENV)/bin/python --out target/wheels
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --force-reinstall target/wheels/derl-*.whl
 
-## derl-bin: the runtime's binary alone (`derl run` for the Python tests)
+## derl-bin: the runtime's binary alone (`derl run` for the Python tests);
+## `--workspace` for the same reason as in `derlc`
 derl-bin: libtorch
-	$(TORCH_ENV) cargo build --release -p derl-runtime --bin derl
+	$(TORCH_ENV) cargo build --release --workspace --bin derl
 
 ## test-python: the Python package's tests (pytest), type check and format check
-test-python: python derlc derl-bin python-lint
-	cd python && $(TORCH_ENV) DERLC=$(CURDIR)/target/release/derlc DERL_BIN=$(CURDIR)/target/release/derl pytest -q
+test-python: python derlc derl-bin
+	$(MAKE) --no-print-directory test-python-run
+
+# The Python checks over what is built (`make test` builds it first).
+test-python-run: python-lint
+	cd python && $(TIME) $(TORCH_ENV) DERLC=$(CURDIR)/target/release/derlc DERL_BIN=$(CURDIR)/target/release/derl pytest -q --durations=10
 
 python-lint: python-deps
 	cd python && $(VENV)/bin/ruff check --config pyproject.toml . ../examples/external && $(VENV)/bin/ruff format --config pyproject.toml --check . ../examples/external
-	cd python && $(VENV)/bin/mypy
+	cd python && $(TIME) $(VENV)/bin/mypy
 
 ## demo: a small end-to-end DERL run on built-in defaults
 demo: build
@@ -100,12 +124,13 @@ test-long: soundness
 	cargo test --release -p derl --test automaton_diff -- --ignored --nocapture
 
 cargo-fuzz:
-	@command -v cargo-fuzz > /dev/null || cargo install cargo-fuzz --locked
+	@command -v cargo-fuzz > /dev/null || { $(TIME) cargo install cargo-fuzz --locked; }
 
 ## fuzz-smoke: each fuzz target for FUZZ_SECONDS (CI runs this); an input that
 ## takes over FUZZ_UNIT_TIMEOUT seconds is a failure (a slow unit, issue 17)
 fuzz-smoke: cargo-fuzz
 	@mkdir -p fuzz/corpus
+	cd fuzz && $(TIME) $(FUZZ) build --sanitizer none
 	@for t in $(FUZZ_TARGETS); do \
 	  mkdir -p fuzz/corpus/$$t; cp -n tests/corpus/errors/*.drl examples/*/*.drl fuzz/regressions/*.drl fuzz/corpus/$$t/ 2>/dev/null || true; \
 	  echo "fuzz $$t for $(FUZZ_SECONDS)s"; \

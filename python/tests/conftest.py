@@ -23,7 +23,7 @@ def derlc() -> Path:
     path = Path(os.environ.get("DERLC", ROOT / "target" / "release" / "derlc"))
     if not path.exists():
         subprocess.run(
-            ["cargo", "build", "--release", "-p", "derl", "--bin", "derlc"], cwd=ROOT, check=True
+            ["cargo", "build", "--release", "--workspace", "--bin", "derlc"], cwd=ROOT, check=True
         )
     return path
 
@@ -35,7 +35,7 @@ def derl_bin() -> Path:
     path = Path(os.environ.get("DERL_BIN", ROOT / "target" / "release" / "derl"))
     if not path.exists():
         subprocess.run(
-            ["cargo", "build", "--release", "-p", "derl-runtime", "--bin", "derl"],
+            ["cargo", "build", "--release", "--workspace", "--bin", "derl"],
             cwd=ROOT,
             check=True,
         )
