@@ -152,11 +152,20 @@ def on_ray(cluster: Cluster) -> dict[str, Any]:
     return {"outer": {"executor": "ray", "ray_address": cluster.address, "ray_num_cpus": 1}}
 
 
+# quick.toml's inner runs at their smallest too: a few steps, validated on few
+# tasks. Their length does not change what is compared (every phase's runs
+# as tasks, the same outcome), and at quick.toml's 30 steps validated every 2
+# steps on 64 tasks the two runs took most of the Python suite's time.
+QUICK: dict[str, Any] = merge(
+    TINY, {"inner": {"grpo": {"max_steps": 6}, "eval": {"validation_tasks": 16}}}
+)
+
+
 def test_quick_toml_on_ray_ends_as_on_the_local_executor(
     tmp_path: Path, derl_bin: Path, cluster: Cluster
 ) -> None:
-    local = shrunk(HOUSEHOLD / "quick.toml", TINY, tmp_path / "local.toml")
-    remote = shrunk(HOUSEHOLD / "quick.toml", merge(TINY, on_ray(cluster)), tmp_path / "ray.toml")
+    local = shrunk(HOUSEHOLD / "quick.toml", QUICK, tmp_path / "local.toml")
+    remote = shrunk(HOUSEHOLD / "quick.toml", merge(QUICK, on_ray(cluster)), tmp_path / "ray.toml")
     derl_run(derl_bin, local, tmp_path / "local")
     derl_run(derl_bin, remote, tmp_path / "ray", env=cluster.env)
     ev = events(tmp_path / "ray")
