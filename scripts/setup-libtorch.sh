@@ -49,6 +49,7 @@ if ! have_torch; then
         exit 1
     }
     have_torch || { echo "setup-libtorch: torch installed but does not import" >&2; exit 1; }
+    echo "[libtorch] ${SECONDS} s wall (venv, uv and torch==$TORCH_VERSION)" >&2
 fi
 
 # torch-sys asks this python for the libtorch paths and checks the version.
