@@ -33,6 +33,7 @@
 //! the derivatives and lints need.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::diag::Diagnostic;
 use crate::program::{BinOp, CmpOp, Func1, NodeId, Op, Program, Window};
@@ -196,6 +197,60 @@ const MAX_CONTEXT_DEPTH: u32 = 24;
 /// "No sub-context": a branch analysed in its parent's context.
 const NONE: u32 = u32::MAX;
 
+/// A multiplicative hasher for value-numbering keys (a few integers each):
+/// the checker runs on every compile, and SipHash's resistance to chosen
+/// keys buys nothing for keys the program's own structure determines.
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(word));
+        }
+    }
+
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+
+    fn write_u32(&mut self, x: u32) {
+        self.write_u64(u64::from(x));
+    }
+
+    fn write_u8(&mut self, x: u8) {
+        self.write_u64(u64::from(x));
+    }
+
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// Maps keyed by value-numbering keys or node numbers.
+type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<KeyHasher>>;
+
+/// The operands of `op` that count as separate paths: `x * x`, `x - x` and
+/// `x / x` are exact and read their operand once.
+fn path_operands(op: Op, canon: &[u32]) -> impl Iterator<Item = NodeId> {
+    let mut out = [None; 3];
+    match op {
+        Op::Binary(_, a, b) if canon[a.index()] == canon[b.index()] => out[0] = Some(a),
+        _ => {
+            for (slot, o) in out.iter_mut().zip(op.operands()) {
+                *slot = Some(o);
+            }
+        }
+    }
+    out.into_iter().flatten()
+}
+
 /// Runs the analysis over one program, reusing what depends only on the
 /// program (value numbers, the reductions' enclosures) across runs with
 /// different primitive ranges.
@@ -222,6 +277,11 @@ pub struct Analyzer<'p> {
     repeated: Vec<usize>,
     /// The program has an `if` (else one context is all there is).
     has_select: bool,
+    /// Per box slot, in a program without `if`: the nodes whose value can
+    /// change when only that slot's range does (those reading it, directly
+    /// or through their operands), in node order; empty for the slots never
+    /// split. A half of a piece re-analyses only these.
+    dirty: Vec<Vec<u32>>,
 }
 
 /// A node's value-numbering key: its operation with operands replaced by
@@ -258,6 +318,9 @@ fn key(op: &Op, canon: &[u32]) -> (u8, [u32; 3], [u64; 2]) {
 }
 
 /// Every node's interval from its operands' (not `if`s, which need contexts).
+/// Inlined: returned through memory, the value is read back in pieces the
+/// stores did not write, which stalls the loop on store forwarding.
+#[inline(always)]
 fn transfer(
     an: &Analyzer<'_>,
     i: usize,
@@ -705,7 +768,8 @@ impl<'p> Analyzer<'p> {
     pub fn new(program: &'p Program) -> Self {
         let nodes = program.nodes();
         let mut canon = Vec::with_capacity(nodes.len());
-        let mut numbers: HashMap<(u8, [u32; 3], [u64; 2]), u32> = HashMap::new();
+        let mut numbers: KeyMap<(u8, [u32; 3], [u64; 2]), u32> = KeyMap::default();
+        numbers.reserve(nodes.len());
         let mut input_of = vec![NONE; nodes.len()];
         let mut inputs: Vec<Option<Interval>> = program
             .primitives()
@@ -713,7 +777,7 @@ impl<'p> Analyzer<'p> {
             .map(|p| Some(Interval::new(p.range.lo, p.range.hi)))
             .collect();
         let mut input_signal = Vec::new();
-        let mut reduce_inputs: HashMap<u32, u32> = HashMap::new();
+        let mut reduce_inputs: KeyMap<u32, u32> = KeyMap::default();
         for (i, n) in nodes.iter().enumerate() {
             let c = *numbers.entry(key(&n.op, &canon)).or_insert(i as u32);
             canon.push(c);
@@ -740,11 +804,7 @@ impl<'p> Analyzer<'p> {
             if pi == 0 {
                 continue;
             }
-            let ops: Vec<NodeId> = match nodes[i].op {
-                Op::Binary(_, a, b) if canon[a.index()] == canon[b.index()] => vec![a],
-                op => op.operands().collect(),
-            };
-            for o in ops {
+            for o in path_operands(nodes[i].op, &canon) {
                 paths[o.index()] = paths[o.index()].saturating_add(pi);
             }
         }
@@ -766,11 +826,7 @@ impl<'p> Analyzer<'p> {
             if paths[i] == 0 {
                 continue;
             }
-            let ops: Vec<NodeId> = match n.op {
-                Op::Binary(_, a, b) if canon[a.index()] == canon[b.index()] => vec![a],
-                op => op.operands().collect(),
-            };
-            for o in ops {
+            for o in path_operands(n.op, &canon) {
                 let c = canon[o.index()] as usize;
                 per_value[c] = per_value[c].saturating_add(1);
             }
@@ -787,9 +843,27 @@ impl<'p> Analyzer<'p> {
                 repeated.push(slot as usize);
             }
         }
-        for (i, &c) in canon.iter().enumerate() {
-            if let Some(k) = pinned.iter().position(|&p| p == c as usize) {
-                pin_of[i] = (inputs.len() + k) as u32;
+        if !pinned.is_empty() {
+            for (i, &c) in canon.iter().enumerate() {
+                if let Some(k) = pinned.iter().position(|&p| p == c as usize) {
+                    pin_of[i] = (inputs.len() + k) as u32;
+                }
+            }
+        }
+        let has_select = nodes.iter().any(|n| matches!(n.op, Op::Select(..)));
+        let mut dirty = vec![Vec::new(); inputs.len() + pinned.len()];
+        if !has_select {
+            let mut reads = vec![false; nodes.len()];
+            for &k in &repeated {
+                reads.fill(false);
+                for (i, n) in nodes.iter().enumerate() {
+                    reads[i] = input_of[i] as usize == k
+                        || pin_of[i] as usize == k
+                        || n.op.operands().any(|o| reads[o.index()]);
+                    if reads[i] {
+                        dirty[k].push(i as u32);
+                    }
+                }
             }
         }
         Analyzer {
@@ -801,7 +875,8 @@ impl<'p> Analyzer<'p> {
             pin_of,
             pinned,
             repeated,
-            has_select: nodes.iter().any(|n| matches!(n.op, Op::Select(..))),
+            has_select,
+            dirty,
         }
     }
 
@@ -929,6 +1004,8 @@ impl<'p> Analyzer<'p> {
             return Vec::new();
         }
         let mut leaves: Vec<BoxResult> = Vec::new();
+        // Pieces no longer needed, whose buffers the next halves reuse.
+        let mut spare: Vec<BoxResult> = Vec::new();
         let lo_of = |b: &BoxResult| b.root.num().map_or(f64::NEG_INFINITY, |r| r.lo);
         let hi_of = |b: &BoxResult| b.root.num().map_or(f64::INFINITY, |r| r.hi);
         // A side where splitting the piece with the extreme bound moved that
@@ -976,8 +1053,10 @@ impl<'p> Analyzer<'p> {
             // With a computed value and an input to split, try both and keep
             // the better halves.
             let mut best: Option<(Vec<BoxResult>, f64)> = None;
+            let mut halves_buf = Vec::new();
             for (var, r) in candidates {
-                let halves = self.halves(&piece.inputs, var, r, limit);
+                let mut halves = std::mem::take(&mut halves_buf);
+                self.halves(piece, var, r, limit, &mut spare, &mut halves);
                 let (lo, hi) = width(&halves);
                 let faulty = halves.iter().filter(|h| !h.faults.is_empty()).count();
                 let score = match side {
@@ -986,17 +1065,23 @@ impl<'p> Analyzer<'p> {
                     None => faulty as f64 * 1e300 + (hi - lo),
                 };
                 if best.as_ref().is_none_or(|(_, s)| score < *s) {
-                    best = Some((halves, score));
+                    if let Some((mut old, _)) = best.replace((halves, score)) {
+                        spare.append(&mut old);
+                        halves_buf = old;
+                    }
+                } else {
+                    spare.append(&mut halves);
+                    halves_buf = halves;
                 }
             }
-            let halves = best.expect("a candidate").0;
+            let mut halves = best.expect("a candidate").0;
             let whole_width = width(&leaves);
             let before = pick.map(|k| (lo_of(&leaves[k]), hi_of(&leaves[k])));
             if let Some(k) = pick {
-                leaves.swap_remove(k);
+                spare.push(leaves.swap_remove(k));
             }
             let pushed = halves.len();
-            leaves.extend(halves);
+            leaves.append(&mut halves);
             if leaves.is_empty() {
                 break; // cannot happen: the halves cover the piece
             }
@@ -1044,24 +1129,94 @@ impl<'p> Analyzer<'p> {
         b.inputs[k].or_else(|| plain[node].num())
     }
 
-    /// The halves of `inputs` split at the middle of slot `var`'s range
-    /// `r`, analysed; the empty ones are dropped.
+    /// The halves of `piece` split at the middle of slot `var`'s range
+    /// `r`, analysed, into `out`; the empty ones are dropped. Pieces in
+    /// `spare` lend their buffers.
     fn halves(
         &self,
-        inputs: &[Option<Interval>],
+        piece: &BoxResult,
         var: usize,
         r: Interval,
         limit: usize,
-    ) -> Vec<BoxResult> {
+        spare: &mut Vec<BoxResult>,
+        out: &mut Vec<BoxResult>,
+    ) {
         let mid = r.lo + (r.hi - r.lo) / 2.0;
-        let (mut left, mut right) = (inputs.to_vec(), inputs.to_vec());
-        left[var] = Some(Interval::new(r.lo, mid));
-        right[var] = Some(Interval::new(mid, r.hi));
-        [left, right]
-            .into_iter()
-            .map(|h| self.eval_box(h, limit))
-            .filter(|b| !b.empty)
-            .collect()
+        for half in [Interval::new(r.lo, mid), Interval::new(mid, r.hi)] {
+            let b = if self.has_select {
+                let mut inputs = piece.inputs.clone();
+                inputs[var] = Some(half);
+                self.eval_box(inputs, limit)
+            } else {
+                self.reeval_box(piece, var, half, spare.pop())
+            };
+            if b.empty {
+                spare.push(b);
+            } else {
+                out.push(b);
+            }
+        }
+    }
+
+    /// [`Analyzer::eval_box`] of `parent`'s box with slot `var` narrowed to
+    /// `range`, in a program without `if` (`reuse` lends its buffers): the
+    /// nodes that do not read `var` keep `parent`'s values and faults (a
+    /// forward pass would compute them again from the same operands), the
+    /// others are computed again in node order. The result is the forward
+    /// pass's.
+    fn reeval_box(
+        &self,
+        parent: &BoxResult,
+        var: usize,
+        range: Interval,
+        reuse: Option<BoxResult>,
+    ) -> BoxResult {
+        let dirty = &self.dirty[var];
+        let (mut inputs, mut vals, mut faults) = match reuse {
+            Some(b) => (b.inputs, b.vals, b.faults),
+            None => (Vec::new(), Vec::new(), Vec::new()),
+        };
+        inputs.clone_from(&parent.inputs);
+        inputs[var] = Some(range);
+        vals.clone_from(&parent.vals);
+        faults.clear();
+        let mut empty = false;
+        for &j in dirty {
+            let i = j as usize;
+            match transfer(self, i, &vals, &inputs) {
+                Ok(v) => match self.pin(i, v, &inputs) {
+                    Some(v) => vals[i] = v,
+                    None => {
+                        empty = true;
+                        vals[i] = v;
+                    }
+                },
+                Err(f) => {
+                    vals[i] = Abs::Bad;
+                    faults.push((j, f));
+                }
+            }
+        }
+        if !parent.faults.is_empty() {
+            faults.extend(
+                parent
+                    .faults
+                    .iter()
+                    .filter(|(j, _)| dirty.binary_search(j).is_err()),
+            );
+            faults.sort_by_key(|(j, _)| *j);
+        }
+        BoxResult {
+            root: vals[self.program.root().index()],
+            plain: Vec::new(),
+            inputs,
+            faults,
+            vals,
+            live: None,
+            work: parent.work,
+            thresholds: Vec::new(),
+            empty,
+        }
     }
 
     /// The repeated slots to split piece `b` along: the input and the

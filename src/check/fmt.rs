@@ -17,6 +17,8 @@
 //!
 //! Machine-readable output (JSON) keeps the exact f64s.
 
+use std::fmt::Write as _;
+
 use super::interval::Interval;
 
 /// How far (in f64 steps) a printed bound may be from the proven one.
@@ -61,25 +63,24 @@ pub fn range(lo: f64, hi: f64) -> String {
 /// +∞ when `up` (toward −∞ otherwise): the text reads back as an f64 on
 /// that side of `x` (or `x` itself).
 fn outward(x: f64, up: bool) -> String {
-    if !x.is_finite() || x == 0.0 || significant_digits(x.abs()) <= RANGE_DIGITS {
+    if !x.is_finite() || x == 0.0 {
+        return num(x);
+    }
+    let Some(digits) = Digits::shortest(x.abs()) else {
+        return num(x);
+    };
+    if digits.len <= RANGE_DIGITS {
         return num(x);
     }
     if x < 0.0 {
         // Rounding −x the other way, then negating, rounds x this way.
         return format!("-{}", outward(-x, !up));
     }
-    // The nearest decimal of RANGE_DIGITS digits, `mantissa × 10^exp`
-    // (correctly rounded from the exact binary value by `{:.N$e}`).
-    let text = format!("{x:.prec$e}", prec = RANGE_DIGITS - 1);
-    let Some((digits, exp)) = text.split_once('e') else {
+    // The nearest decimal of RANGE_DIGITS digits, `mantissa × 10^exp`.
+    let Some((mut mantissa, exp)) = digits.nearest(x).or_else(|| nearest_exact(x)) else {
         return num(x);
     };
-    let (Ok(mut mantissa), Ok(exp)) = (digits.replace('.', "").parse::<u64>(), exp.parse::<i32>())
-    else {
-        return num(x);
-    };
-    let exp = exp - (RANGE_DIGITS as i32 - 1);
-    let read = |m: u64| format!("{m}e{exp}").parse::<f64>().unwrap_or(f64::NAN);
+    let read = |m: u64| read_decimal(m, exp);
     // The nearest decimal is within half a unit of its last digit, so one
     // unit outward is past `x`, and reads back past it (or at it): reading
     // back rounds to the nearest f64, and `x` is one.
@@ -105,6 +106,153 @@ fn outward(x: f64, up: bool) -> String {
     }
 }
 
+/// The decimal of [`RANGE_DIGITS`] digits nearest `x` (finite, positive),
+/// as `(mantissa, exp)` with `10^(RANGE_DIGITS−1) ≤ mantissa < 10^RANGE_DIGITS`,
+/// correctly rounded from the exact binary value by `{:.N$e}` (Dragon4's
+/// slow path for many values: [`Digits::nearest`] answers first).
+fn nearest_exact(x: f64) -> Option<(u64, i32)> {
+    let text = format!("{x:.prec$e}", prec = RANGE_DIGITS - 1);
+    let (digits, exp) = text.split_once('e')?;
+    let mantissa = digits.replace('.', "").parse::<u64>().ok()?;
+    let exp = exp.parse::<i32>().ok()?;
+    Some((mantissa, exp - (RANGE_DIGITS as i32 - 1)))
+}
+
+/// `m × 10^exp` read as an f64 (correctly rounded, as `str::parse` does).
+fn read_decimal(m: u64, exp: i32) -> f64 {
+    let mut buf = StackText::new();
+    if write!(buf, "{m}e{exp}").is_err() {
+        return f64::NAN;
+    }
+    buf.as_str().parse::<f64>().unwrap_or(f64::NAN)
+}
+
+/// Text written into a stack buffer (numbers only: `{:e}` of an f64 and
+/// `{u64}e{i32}` are at most 32 bytes).
+struct StackText {
+    bytes: [u8; 32],
+    len: usize,
+}
+
+impl StackText {
+    fn new() -> Self {
+        StackText {
+            bytes: [0; 32],
+            len: 0,
+        }
+    }
+
+    fn as_str(&self) -> &str {
+        // Only `str`s are ever written in (`write_str`), whole.
+        std::str::from_utf8(&self.bytes[..self.len]).unwrap_or("")
+    }
+}
+
+impl std::fmt::Write for StackText {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        let end = self.len + s.len();
+        self.bytes
+            .get_mut(self.len..end)
+            .ok_or(std::fmt::Error)?
+            .copy_from_slice(s.as_bytes());
+        self.len = end;
+        Ok(())
+    }
+}
+
+/// The significant digits of the shortest text that reads back as an f64:
+/// `x = 0.d₁d₂…d_len × 10^(exp + 1)`, i.e. `d₁.d₂… × 10^exp`.
+struct Digits {
+    digits: [u8; 17],
+    len: usize,
+    exp: i32,
+}
+
+impl Digits {
+    /// The shortest round-trip digits of `x` (finite, positive).
+    fn shortest(x: f64) -> Option<Digits> {
+        let mut buf = StackText::new();
+        write!(buf, "{x:e}").ok()?;
+        let (mantissa, exp) = buf.as_str().split_once('e')?;
+        let mut d = Digits {
+            digits: [0; 17],
+            len: 0,
+            exp: exp.parse().ok()?,
+        };
+        for b in mantissa.bytes().filter(u8::is_ascii_digit) {
+            *d.digits.get_mut(d.len)? = b - b'0';
+            d.len += 1;
+        }
+        Some(d)
+    }
+
+    /// [`nearest_exact`] of the `x` these are the digits of, from the
+    /// digits, when that is certain: `x` is normal and the digits beyond the
+    /// [`RANGE_DIGITS`]th are not exactly a half. Then the rounding boundary
+    /// `B` (a decimal of RANGE_DIGITS + 1 digits) is not the shortest text
+    /// `S`, so it is not in `x`'s rounding interval (were it in, the
+    /// shortest text would be `B`: any other decimal that short is more than
+    /// an f64 step away from it), and `x` and `S`, both in that interval,
+    /// round the same way.
+    fn nearest(&self, x: f64) -> Option<(u64, i32)> {
+        if !x.is_normal() {
+            return None;
+        }
+        self.rounded(RANGE_DIGITS)
+    }
+
+    /// These digits rounded to `n < len` digits, as `(mantissa, exp)` with
+    /// `10^(n−1) ≤ mantissa < 10^n`; `None` at an exact tie (the digits
+    /// beyond the `n`th are a half).
+    fn rounded(&self, n: usize) -> Option<(u64, i32)> {
+        if self.len <= n || (self.len == n + 1 && self.digits[n] == 5) {
+            return None;
+        }
+        let mut mantissa = self.digits[..n]
+            .iter()
+            .fold(0u64, |m, &d| m * 10 + u64::from(d));
+        let mut exp = self.exp;
+        if self.digits[n] >= 5 {
+            mantissa += 1;
+            if mantissa == 10u64.pow(n as u32) {
+                mantissa /= 10;
+                exp += 1;
+            }
+        }
+        Some((mantissa, exp - (n as i32 - 1)))
+    }
+
+    /// [`shortest_near`] of the `x` these are the digits of (normal, with
+    /// at least 15 digits), when deciding it takes no conversion of the
+    /// neighbours; `None` when the neighbours must be looked at.
+    ///
+    /// Decimals of at most 14 digits are more than 40 f64 steps apart, so
+    /// at most one lies within the slack of `x`, and then it is the nearest
+    /// 14-digit decimal to `x`: its f64 is the only neighbour that short,
+    /// hence the answer. That decimal is [`Digits::rounded`]`(14)` (as in
+    /// [`Digits::nearest`], `x` and its shortest text round alike unless
+    /// the text is the tie itself, and a tie of 15 digits is half a unit of
+    /// the 14th digit, far outside the slack, from any 14-digit decimal).
+    /// Without one, a 15-digit `x` has no shorter neighbour, and keeps.
+    fn short_neighbour(&self, x: f64) -> Option<f64> {
+        let (mut below, mut above) = (x, x);
+        for _ in 0..SLACK_ULPS {
+            below = below.next_down();
+            above = above.next_up();
+        }
+        if !x.is_normal() || !below.is_normal() || !above.is_finite() || self.len < 15 {
+            return None;
+        }
+        if let Some((m, exp)) = self.rounded(14) {
+            let y = read_decimal(m, exp);
+            if below <= y && y <= above {
+                return Some(y);
+            }
+        }
+        (self.len == 15).then_some(x)
+    }
+}
+
 /// The f64 within [`SLACK_ULPS`] steps of `x`, on `x`'s side of 0, whose
 /// shortest round-trip text has the fewest significant digits (the closest
 /// to `x` among those). The shortest decimal in that range of reals reads
@@ -118,12 +266,18 @@ fn shortest_near(x: f64) -> f64 {
     if x < 0.0 {
         return -shortest_near(-x);
     }
-    let mut best = (significant_digits(x), x);
+    let Some(digits) = Digits::shortest(x) else {
+        return x;
+    };
     // Decimals of at most 14 significant digits are more than 40 f64 steps
     // apart, so one that short is already the shortest within the slack.
-    if best.0 <= 14 {
+    if digits.len <= 14 {
         return x;
     }
+    if let Some(y) = digits.short_neighbour(x) {
+        return y;
+    }
+    let mut best = (digits.len, x);
     let (mut below, mut above) = (x, x);
     for _ in 0..SLACK_ULPS {
         below = below.next_down();
@@ -143,35 +297,7 @@ fn shortest_near(x: f64) -> f64 {
 /// Significant digits of the shortest text that reads back as `x` (finite,
 /// positive).
 fn significant_digits(x: f64) -> usize {
-    use std::fmt::Write as _;
-    /// A stack buffer: `{:e}` of an f64 is at most 24 bytes.
-    struct Buf {
-        bytes: [u8; 32],
-        len: usize,
-    }
-    impl std::fmt::Write for Buf {
-        fn write_str(&mut self, s: &str) -> std::fmt::Result {
-            let end = self.len + s.len();
-            self.bytes
-                .get_mut(self.len..end)
-                .ok_or(std::fmt::Error)?
-                .copy_from_slice(s.as_bytes());
-            self.len = end;
-            Ok(())
-        }
-    }
-    let mut buf = Buf {
-        bytes: [0; 32],
-        len: 0,
-    };
-    if write!(buf, "{x:e}").is_err() {
-        return usize::MAX;
-    }
-    buf.bytes[..buf.len]
-        .iter()
-        .take_while(|&&b| b != b'e')
-        .filter(|b| b.is_ascii_digit())
-        .count()
+    Digits::shortest(x).map_or(usize::MAX, |d| d.len)
 }
 
 #[cfg(test)]
@@ -282,8 +408,95 @@ mod tests {
         ]
     }
 
+    /// [`shortest_near`]'s definition: every neighbour's digits counted.
+    fn shortest_near_slow(x: f64) -> f64 {
+        if x == 0.0 || !x.is_finite() {
+            return x;
+        }
+        if x < 0.0 {
+            return -shortest_near_slow(-x);
+        }
+        let mut best = (significant_digits(x), x);
+        let (mut below, mut above) = (x, x);
+        for _ in 0..SLACK_ULPS {
+            below = below.next_down();
+            above = above.next_up();
+            for y in [below, above] {
+                if y > 0.0 && y.is_finite() {
+                    let d = significant_digits(y);
+                    if d < best.0 {
+                        best = (d, y);
+                    }
+                }
+            }
+        }
+        best.1
+    }
+
+    #[test]
+    fn nearest_from_shortest_digits_is_the_exact_rounding() {
+        // Ties of the shortest text, carries to a new power of ten, the
+        // largest f64, and values whose binary expansion is just off a tie.
+        let xs = [
+            1.00000005,
+            1.000000050000001,
+            1.0000000499999999,
+            9.99999995,
+            9.999999951,
+            99999999.5,
+            0.6000009999993999,
+            4.999995000002499e-7,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            2.0f64.powi(-1000) * 3.0,
+        ];
+        for x in xs {
+            let d = Digits::shortest(x).unwrap();
+            if let Some(n) = d.nearest(x) {
+                assert_eq!(Some(n), nearest_exact(x), "{x:e}");
+            }
+        }
+        assert_eq!(
+            Digits::shortest(1.00000005).unwrap().nearest(1.00000005),
+            None
+        );
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4096))]
+        #[test]
+        fn nearest_digits_agree_with_the_exact_rounding(x in any_finite()) {
+            let x = x.abs();
+            if x > 0.0 && let Some(d) = Digits::shortest(x) && let Some(n) = d.nearest(x) {
+                proptest::prop_assert_eq!(Some(n), nearest_exact(x), "{:e}", x);
+            }
+        }
+
+        /// The shortcut never changes a bound: [`shortest_near`] is the
+        /// search over every neighbour, near short decimals too.
+        #[test]
+        fn shortest_near_is_the_neighbour_search(m in 1u64..100_000_000_000_000, k in -30i32..30, step in 0u32..12, up in proptest::bool::ANY) {
+            let x: f64 = format!("{m}e{k}").parse().unwrap();
+            let x = steps(x, step, up);
+            proptest::prop_assert_eq!(shortest_near(x).to_bits(), shortest_near_slow(x).to_bits(), "{:e}", x);
+        }
+
+        #[test]
+        fn shortest_near_is_the_neighbour_search_anywhere(x in any_finite()) {
+            proptest::prop_assert_eq!(shortest_near(x).to_bits(), shortest_near_slow(x).to_bits(), "{:e}", x);
+        }
+
+        /// Decimals of RANGE_DIGITS + 1 digits (ties among them), and one
+        /// f64 step either side of them.
+        #[test]
+        fn nearest_digits_agree_near_ties(m in 100_000_000u64..1_000_000_000, k in -30i32..30, step in 0usize..3) {
+            let x: f64 = format!("{m}e{k}").parse().unwrap();
+            let x = [x, x.next_up(), x.next_down()][step];
+            if let Some(d) = Digits::shortest(x) && let Some(n) = d.nearest(x) {
+                proptest::prop_assert_eq!(Some(n), nearest_exact(x), "{:e}", x);
+            }
+        }
+
         #[test]
         fn printed_ranges_contain_the_proven_ones(a in any_finite(), b in any_finite()) {
             let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
