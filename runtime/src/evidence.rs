@@ -74,6 +74,29 @@ struct RunFile {
     best: Option<BestFile>,
     #[serde(default)]
     references: Option<Vec<ReferenceFile>>,
+    #[serde(default)]
+    pick: Option<PickFile>,
+    #[serde(default)]
+    calibration: Option<CalibrationFile>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+struct PickFile {
+    kind: String,
+    formula: String,
+    verdict: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+struct CalibrationFile {
+    spearman: Option<f64>,
+    points: Vec<CalibrationPointFile>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+struct CalibrationPointFile {
+    race_mean: f64,
+    validation: f64,
 }
 
 /// What `derl results` reads of a run's search summary.
@@ -165,6 +188,11 @@ pub struct RunInfo {
     pub best: Option<f64>,
     /// The baselines scored as search candidates, `(name, score)`.
     pub references: Vec<(String, f64)>,
+    /// The race's pick: `(kind, formula, verdict)` (absent before the race).
+    pub pick: Option<(String, String, String)>,
+    /// The race's calibration: its Spearman and the `(race mean, held-out
+    /// validation)` of each finalist.
+    pub calibration: Option<(Option<f64>, Vec<(f64, f64)>)>,
 }
 
 /// Every cell of every row, from several runs.
@@ -293,6 +321,15 @@ impl Evidence {
                 .into_iter()
                 .map(|r| (r.name, r.score))
                 .collect(),
+            pick: run.pick.map(|p| (p.kind, p.formula, p.verdict)),
+            calibration: run.calibration.map(|c| {
+                let pts = c
+                    .points
+                    .iter()
+                    .map(|p| (p.race_mean, p.validation))
+                    .collect();
+                (c.spearman, pts)
+            }),
         });
         Ok(())
     }
@@ -506,6 +543,7 @@ pub fn markdown(e: &Evidence, target: &str, boot: &Bootstrap) -> String {
     }
     md.push_str(&per_seed_markdown(e, &names, &outer, target));
     md.push_str(&search_markdown(e));
+    md.push_str(&race_markdown(e));
     md.push_str(&runs_markdown(e));
     md
 }
@@ -776,6 +814,54 @@ fn search_markdown(e: &Evidence) -> String {
     md
 }
 
+/// The race of every run: its pick and its calibration, with how often the
+/// race returned a reference and the calibration over all runs.
+fn race_markdown(e: &Evidence) -> String {
+    let raced: Vec<&RunInfo> = e.runs.iter().filter(|r| r.pick.is_some()).collect();
+    if raced.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from(
+        "\nThe race per run (*calibration*: Spearman's rank correlation between the race's \
+         estimate for its best finalists and their held-out validation in the final protocol):\n\n\
+         | outer seed | search | pick | verdict | calibration |\n|---|---|---|---|---|\n",
+    );
+    let mut per_run = Vec::new();
+    for r in &raced {
+        let Some((kind, formula, verdict)) = &r.pick else {
+            continue;
+        };
+        let rho = r.calibration.as_ref().and_then(|c| c.0);
+        per_run.extend(rho);
+        let _ = writeln!(
+            md,
+            "| {} | {} | {kind} {} | {} | {} |",
+            r.seed,
+            r.search,
+            code(formula),
+            verdict.replace('|', "\\|"),
+            rho.map_or("—".into(), |x| format!("{x:.2}"))
+        );
+    }
+    let refs = raced
+        .iter()
+        .filter(|r| r.pick.as_ref().is_some_and(|p| p.0 == "reference"))
+        .count();
+    let mean = per_run.iter().sum::<f64>() / per_run.len().max(1) as f64;
+    let _ = writeln!(
+        md,
+        "\nThe race returned a reference in {refs} of {} runs; calibration: mean Spearman {} over {} runs.",
+        raced.len(),
+        if per_run.is_empty() {
+            "—".into()
+        } else {
+            format!("{mean:.2}")
+        },
+        per_run.len()
+    );
+    md
+}
+
 fn runs_markdown(e: &Evidence) -> String {
     let total: f64 = e.runs.iter().map(|r| r.elapsed_s).sum();
     let mut md = format!(
@@ -899,7 +985,11 @@ mod tests {
                         "outcome_only_share": 0.0},
             "selection": {"pool": 70, "ties_at_top_search": 2, "ties_at_top_selection": 1},
             "best": {"score": 0.8},
-            "references": [{"name": "outcome", "score": 0.25}, {"name": "avg", "score": 0.5}]})
+            "references": [{"name": "outcome", "score": 0.25}, {"name": "avg", "score": 0.5}],
+            "pick": {"kind": if seed == 0 { "reference" } else { "proposal" }, "formula": "f",
+                     "verdict": "v|w"},
+            "calibration": {"spearman": 0.5 + 0.1 * seed as f64,
+                            "points": [{"race_mean": 0.1, "validation": 0.2}]}})
         .to_string()
     }
 
@@ -1041,6 +1131,16 @@ mod tests {
         // The search of each run: diversity, ties, references.
         assert!(
             md.contains("| 1 | DERL-pop | 96 | 80 | 78 | 19% | 0% | 70 | 2 | 1 | 0.800 | outcome 0.250, avg 0.500 |"),
+            "{md}"
+        );
+        // The race of each run, how often it returned a reference, and the
+        // calibration's mean over the runs (seeds 0, 1: 0.5, 0.6).
+        assert!(
+            md.contains("| 0 | DERL | reference `f` | v\\|w | 0.50 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("The race returned a reference in 2 of 4 runs; calibration: mean Spearman 0.55 over 4 runs."),
             "{md}"
         );
         std::fs::remove_dir_all(root).unwrap();

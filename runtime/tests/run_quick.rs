@@ -81,11 +81,15 @@ fn quick_toml_runs_end_to_end() {
     let entries = race["races"][0]["entries"].as_array().unwrap();
     let w = pick["entry"].as_u64().unwrap() as usize;
     assert_eq!(race["races"][0]["incumbent"], w);
-    assert_eq!(entries[0]["kind"], "reference");
-    assert_eq!(entries[0]["label"], "outcome");
-    // The reference is scored on both blocks; every proposal on block 0.
-    assert_eq!(entries[0]["scores"].as_object().unwrap().len(), 2);
-    for e in &entries[1..] {
+    // quick.toml races outcome and avg ("improve my reward").
+    for (k, name) in ["outcome", "avg"].iter().enumerate() {
+        assert_eq!(entries[k]["kind"], "reference");
+        assert_eq!(entries[k]["label"], *name);
+        // A reference is scored on both blocks.
+        assert_eq!(entries[k]["scores"].as_object().unwrap().len(), 2);
+    }
+    // Every proposal is scored on block 0.
+    for e in &entries[2..] {
         assert!(e["scores"].as_object().unwrap().contains_key("0"), "{e}");
     }
     let verdict = pick["verdict"].as_str().unwrap();
@@ -96,7 +100,7 @@ fn quick_toml_runs_end_to_end() {
         );
     } else {
         assert_eq!(derl["formula"], pick["formula"]);
-        assert!(verdict.starts_with("beat outcome"), "{verdict}");
+        assert!(verdict.starts_with("it beat "), "{verdict}");
     }
     assert!(
         derl["condition"].as_str().unwrap().contains(verdict),
@@ -205,7 +209,7 @@ fn quick_toml_runs_end_to_end() {
         .iter()
         .filter_map(|x| x["name"].as_str())
         .collect();
-    assert_eq!(refs, ["outcome"]);
+    assert_eq!(refs, ["outcome", "avg"]);
     for x in r["references"].as_array().unwrap() {
         assert_eq!(x["runs"][0]["status"], "ok", "{x}");
     }

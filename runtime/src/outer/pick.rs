@@ -134,7 +134,7 @@ fn verdict(race: &Race, w: usize) -> (Option<(String, Difference)>, String) {
             (
                 d.map(|d| (e.label.clone(), d)),
                 format!(
-                    "beat {} on validation in a paired test at {:.0}% confidence: paired difference {words}",
+                    "it beat {} on validation in a paired test at {:.0}% confidence: paired difference {words}",
                     e.label,
                     100.0 * conf
                 ),
@@ -211,7 +211,7 @@ mod tests {
         assert_eq!(name, "outcome");
         assert!((d.mean - 0.4).abs() < 1e-12);
         assert!(
-            words.starts_with("beat outcome on validation in a paired test at 95% confidence: paired difference +0.400"),
+            words.starts_with("it beat outcome on validation in a paired test at 95% confidence: paired difference +0.400"),
             "{words}"
         );
         let lonely = Race::new(RaceConfig::default(), &[]);

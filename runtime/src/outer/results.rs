@@ -176,13 +176,11 @@ pub fn final_protocol(
     if let Some(p) = pick {
         let (reward, _) = Reward::compile(domain, &p.search, &p.text)?;
         let how = pick_words(cfg, p);
-        let formula = crate::meta::corpus::check_formula(
-            &crate::meta::corpus::compiler(domain),
-            &p.search,
-            &p.text,
-        )
-        .0
-        .formatted;
+        // A reference reads as the baseline rows do; a proposal as sampled.
+        let formula = match p.kind {
+            Kind::Reference => formula_of(&p.text),
+            Kind::Proposal => p.formula.clone(),
+        };
         let (condition, init) = match (&p.champion, cfg.outer.population) {
             (Some(champion), true) => (
                 format!("{how}; continued from the champion policy {champion}"),
@@ -299,7 +297,7 @@ pub fn pick_words(cfg: &RunConfig, p: &Pick) -> String {
         Kind::Proposal => "a proposal",
     };
     format!(
-        "{search}, by {score} over {} seeds ({what}; it {})",
+        "{search}, by {score} over {} seeds ({what}: {})",
         p.blocks, p.verdict
     )
 }
@@ -603,7 +601,7 @@ fn scores(v: &[f64]) -> String {
 /// and the calibration.
 fn race_markdown(state: &RunState, p: &Pick, calibration: Option<&Calibration>) -> String {
     let mut md = format!(
-        "\n## Race ({})\n\n**{}** `{}` ({}): it {}.\n\n",
+        "\n## Race ({})\n\n**{}** `{}` ({}): {}.\n\n",
         p.search,
         match p.kind {
             Kind::Reference => "The pick is a reference:",
