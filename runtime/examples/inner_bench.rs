@@ -1,11 +1,19 @@
 //! The cost of one default inner run per environment, against its budget:
 //! `examples/<env>/inner.toml` under `examples/<env>/avg.drl`, on one thread,
 //! measured as that thread's CPU time (`summary.timings.cpu_s`), which is what
-//! one idle core needs whatever else the machine runs. Exits 1 when a run
-//! costs more than its budget (household 60 s, lab 90 s, arith 120 s: the
-//! budgets of their issues), so `make bench` fails on a regression.
+//! one idle core needs whatever else the machine runs, and prints that time
+//! by phase (rollout, reward, update forward, backward, optimiser,
+//! evaluation). Exits 1 when a run costs more than its budget, so `make
+//! bench` fails on a regression.
 //!
-//! `cargo run --release -p derl-runtime --example inner_bench [ENV ...]`
+//! The budgets are issue 23's targets (half the cost before it, on the quiet
+//! machine of docs/performance.md: household 2.8 s, lab 5 s, arith 17 s)
+//! times a margin of 2.5 for slower and busier machines: the shared 2-core VM
+//! the targets were met on, at a load of 10-13, measured the unchanged
+//! household run at 10.1-13.2 s, 1.8-2.3 times its quiet 5.7 s. The code
+//! before issue 23 costs more than its budget there.
+//!
+//! `cargo run --release -p derl-runtime --example inner_bench [--seed N] [ENV ...]`
 //!
 //! arith's base model is pre-trained (or read from `runs/bench-cache`) first
 //! and not counted: `derl run` builds it once for every inner run.
@@ -17,8 +25,11 @@ use derl_runtime::config::TrainConfig;
 use derl_runtime::reward::Reward;
 use derl_runtime::train::{self, TrainOptions};
 
-/// `(environment, budget in CPU seconds)`.
-const BUDGETS: [(&str, f64); 3] = [("household", 60.0), ("lab", 90.0), ("arith", 120.0)];
+/// Slack of the budgets over the targets (see the module docs).
+const MARGIN: f64 = 2.5;
+
+/// `(environment, target in CPU seconds)`; the budget is `target * MARGIN`.
+const TARGETS: [(&str, f64); 3] = [("household", 2.8), ("lab", 5.0), ("arith", 17.0)];
 
 fn run(
     env: &str,
@@ -49,7 +60,7 @@ fn run(
         .ok_or_else(|| anyhow::anyhow!("no thread CPU time on this platform"))?;
     let ok = cpu <= budget;
     println!(
-        "{env:<10} default inner run: {cpu:6.1} s CPU on one core ({:.1} s wall; {} iterations, validation {:.3}) — budget {budget:.0} s: {}",
+        "{env:<10} default inner run: {cpu:6.1} s CPU on one core ({:.1} s wall; {} iterations, validation {:.3}) — budget {budget:.1} s: {}",
         t.total_s,
         r.metrics.len(),
         r.summary.validation.success,
@@ -109,7 +120,8 @@ fn main() -> ExitCode {
         }
     };
     let mut failed = false;
-    for (env, budget) in BUDGETS {
+    for (env, target) in TARGETS {
+        let budget = target * MARGIN;
         if !wanted.is_empty() && !wanted.iter().any(|w| w == env) {
             continue;
         }

@@ -426,17 +426,16 @@ impl Lm {
         for b in &self.blocks {
             x = self.block(b, &x, &l.mask, None);
         }
-        let logits = self.logits(&x);
+        // Only the positions that predict a completion token need logits
+        // (the final norm and projection act on each position alone).
+        let d = self.spec.d_model as i64;
+        let logits = self.logits(&x.reshape([-1, d]).index_select(0, &p.at));
         let logits = if temperature == 1.0 {
             logits
         } else {
             logits / temperature
         };
-        let v = self.spec.vocab as i64;
-        let rows = logits
-            .view([-1, v])
-            .index_select(0, &p.at)
-            .log_softmax(-1, Kind::Float);
+        let rows = logits.log_softmax(-1, Kind::Float);
         let picked = rows.gather(1, &p.target, false).squeeze_dim(1);
         // Masked tokens contribute exp(-1e9) * -1e9 = 0.
         let entropy = -(rows.exp() * &rows).sum_dim_intlist(-1, false, Kind::Float);

@@ -111,28 +111,39 @@ impl Eq for Row<'_> {}
 
 impl Hash for Row<'_> {
     fn hash<H: Hasher>(&self, state: &mut H) {
-        for x in self.0 {
+        // Two features per word: half the mixing steps.
+        let mut pairs = self.0.chunks_exact(2);
+        for p in &mut pairs {
+            state.write_u64(u64::from(p[0].to_bits()) | (u64::from(p[1].to_bits()) << 32));
+        }
+        for x in pairs.remainder() {
             state.write_u32(x.to_bits());
         }
     }
 }
 
-/// FxHash's multiply-rotate: the rows are short and hashed by the thousand
-/// per step, where SipHash would cost a visible share of a rollout.
+/// FxHash's multiply-rotate: the rows are short and hashed by the ten
+/// thousand per update, where SipHash costs a visible share of the run.
 #[derive(Default)]
 struct RowHasher(u64);
 
 impl Hasher for RowHasher {
     fn finish(&self) -> u64 {
-        self.0
+        // Features such as 0.0 and 1.0 have all-zero low bits, which the
+        // multiplications leave poorly mixed: murmur3's finaliser spreads them.
+        let h = (self.0 ^ (self.0 >> 33)).wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^ (h >> 33)
     }
     fn write(&mut self, bytes: &[u8]) {
         for &b in bytes {
-            self.write_u32(u32::from(b));
+            self.write_u64(u64::from(b));
         }
     }
     fn write_u32(&mut self, i: u32) {
-        self.0 = (self.0.rotate_left(5) ^ u64::from(i)).wrapping_mul(0x51_7cc1_b727_220a_95);
+        self.write_u64(u64::from(i));
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7cc1_b727_220a_95);
     }
 }
 
