@@ -94,10 +94,7 @@ fn quick_toml_runs_end_to_end() {
     }
     let verdict = pick["verdict"].as_str().unwrap();
     if pick["kind"] == "reference" {
-        assert!(
-            verdict.starts_with("no candidate beat outcome"),
-            "{verdict}"
-        );
+        assert!(verdict.starts_with("no candidate beat "), "{verdict}");
     } else {
         assert_eq!(derl["formula"], pick["formula"]);
         assert!(verdict.starts_with("it beat "), "{verdict}");
@@ -126,13 +123,25 @@ fn quick_toml_runs_end_to_end() {
         .unwrap(),
     )
     .unwrap();
-    let mut seeds = None;
+    // Every trained candidate's seeds are the race's blocks from block 0:
+    // the same seeds for every entry (a promoted one has more of them).
+    let blocks: Vec<u64> = race["blocks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["seed"].as_u64().unwrap())
+        .collect();
     for it in st["history"].as_array().unwrap() {
         assert_eq!(it["start"], "initial");
         for c in it["candidates"].as_array().unwrap() {
             if c["fate"] == "trained" {
-                let s = seeds.get_or_insert_with(|| c["seeds"].clone());
-                assert_eq!(&c["seeds"], s);
+                let s: Vec<u64> = c["seeds"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_u64().unwrap())
+                    .collect();
+                assert!(!s.is_empty() && blocks.starts_with(&s), "{s:?} {blocks:?}");
             }
         }
     }
@@ -256,8 +265,15 @@ fn lab_quick_toml_runs_end_to_end() {
     assert_eq!(names, ["outcome", "avg", "DERL"]);
     // The DERL formula is written over lab's columns, and every row has the
     // lab test splits over the 3 final seeds.
+    // A proposal reads as sampled (an expression), a reference as the
+    // baseline rows print their files (`reward ...;`).
     let formula = rows[2]["formula"].as_str().unwrap();
-    derl_runtime::reward::Reward::compile("lab", "DERL", &format!("use lab;\nreward {formula};"))
+    let source = if formula.starts_with("reward ") {
+        format!("use lab;\n{formula}")
+    } else {
+        format!("use lab;\nreward {formula};")
+    };
+    derl_runtime::reward::Reward::compile("lab", "DERL", &source)
         .unwrap_or_else(|e| panic!("DERL's formula `{formula}` is not a lab reward: {e}"));
     for row in rows {
         for split in ["L0", "L1", "L2"] {

@@ -26,6 +26,7 @@ sft_samples = 300
 sft_steps = 40
 budget = 24
 [outer]
+references = ["{}"]
 iterations = 2
 candidates = 4
 population = true
@@ -43,6 +44,7 @@ max_steps = 2
 test_tasks = 16
 baselines = ["{}", "{}"]
 "#,
+        ex.join("outcome.drl").display(),
         ex.join("outcome.drl").display(),
         ex.join("avg.drl").display()
     );
@@ -252,9 +254,10 @@ fn population_search_starts_each_iteration_from_the_last_best(run: &Path) {
         for c in it["candidates"].as_array().unwrap() {
             assert_eq!(c["start"], it["start"]);
             if c["fate"] == "trained" {
-                let s = seeds.get_or_insert_with(|| c["seeds"].clone());
+                // Block 0 first: every entry's first seed is the same.
+                let s = seeds.get_or_insert_with(|| c["seeds"][0].clone());
                 assert_eq!(
-                    &c["seeds"], s,
+                    &c["seeds"][0], s,
                     "every candidate trains on the same inner seeds"
                 );
             }
