@@ -64,7 +64,7 @@ def test_every_inner_run_is_the_trainers_and_scored_from_its_result(reference: P
     assert len(runs) == sum(len(e["scores"]) for e in race["races"][0]["entries"])
     for d in runs:
         formula = (d / "reward.drl").read_text()
-        assert formula.startswith("use household;")
+        assert "use household;" in formula
         assert "max_steps = 6" in (d / "inner.toml").read_text()
         assert (d / "policy" / "policy.json").exists() and (d / "stderr.log").exists()
         reported = json.loads((d / "score.json").read_text())

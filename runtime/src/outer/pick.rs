@@ -92,7 +92,9 @@ pub fn pick(cfg: &RunConfig, state: &RunState) -> Option<Pick> {
 
 /// The words of the verdict and the difference behind them.
 fn verdict(race: &Race, w: usize) -> (Option<(String, Difference)>, String) {
+    // The interval whose lower bound is the race's one-sided test.
     let conf = race.config.confidence;
+    let level = 2.0 * conf - 1.0;
     let win = &race.entries[w];
     let other_kind = match win.kind {
         Kind::Reference => Kind::Proposal,
@@ -105,7 +107,7 @@ fn verdict(race: &Race, w: usize) -> (Option<(String, Difference)>, String) {
         .iter()
         .enumerate()
         .filter(|(i, e)| *i != w && e.kind == other_kind)
-        .filter_map(|(_, e)| Some((e, difference(e, win, conf)?)))
+        .filter_map(|(_, e)| Some((e, difference(e, win, level)?)))
         .max_by(|(_, a), (_, b)| {
             a.blocks
                 .min(3)
@@ -129,7 +131,7 @@ fn verdict(race: &Race, w: usize) -> (Option<(String, Difference)>, String) {
             ),
         ),
         (Kind::Proposal, Some((e, _))) => {
-            let d = difference(win, e, conf);
+            let d = difference(win, e, level);
             let words = d.map_or_else(String::new, |d| d.describe());
             (
                 d.map(|d| (e.label.clone(), d)),
@@ -197,7 +199,7 @@ mod tests {
             ),
             "{words}"
         );
-        assert!(words.ends_with("over 3 seeds"), "{words}");
+        assert!(words.ends_with("over 3 seeds (90% interval)"), "{words}");
         assert_eq!(versus.unwrap().0, "p");
     }
 

@@ -249,26 +249,34 @@ pub struct Difference {
     pub blocks: usize,
     /// Mean of `a − b`.
     pub mean: f64,
-    /// The interval at the race's confidence; `None` with one block.
+    /// The two-sided t interval at `level`; `None` with one block.
     pub interval: Option<(f64, f64)>,
+    /// The interval's level.
+    #[serde(default)]
+    pub level: f64,
 }
 
 impl Difference {
-    /// `+0.010 [-0.030, +0.050] over 5 seeds`.
+    /// `+0.010 [-0.030, +0.050] over 5 seeds (90% interval)`.
     pub fn describe(&self) -> String {
         let seeds = if self.blocks == 1 { "seed" } else { "seeds" };
         match self.interval {
             Some((lo, hi)) => format!(
-                "{:+.3} [{lo:+.3}, {hi:+.3}] over {} {seeds}",
-                self.mean, self.blocks
+                "{:+.3} [{lo:+.3}, {hi:+.3}] over {} {seeds} ({:.0}% interval)",
+                self.mean,
+                self.blocks,
+                100.0 * self.level
             ),
             None => format!("{:+.3} on {} {seeds} (no interval)", self.mean, self.blocks),
         }
     }
 }
 
-/// `a − b` on the blocks both were scored on; `None` when there are none.
-pub fn difference(a: &Entry, b: &Entry, confidence: f64) -> Option<Difference> {
+/// `a − b` on the blocks both were scored on, with its two-sided interval
+/// at `level`; `None` when there are none. At `level = 2c − 1` the lower
+/// bound is positive exactly when the one-sided paired test at confidence
+/// `c` rejects "no better" — the race's own question.
+pub fn difference(a: &Entry, b: &Entry, level: f64) -> Option<Difference> {
     let d: Vec<f64> = a
         .scores
         .iter()
@@ -282,7 +290,7 @@ pub fn difference(a: &Entry, b: &Entry, confidence: f64) -> Option<Difference> {
     let interval = (n >= 2).then(|| {
         let var = d.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
         let q = StudentsT::new(0.0, 1.0, (n - 1) as f64)
-            .map_or(f64::NAN, |t| t.inverse_cdf(0.5 + confidence / 2.0));
+            .map_or(f64::NAN, |t| t.inverse_cdf(0.5 + level / 2.0));
         let half = q * (var / n as f64).sqrt();
         (mean - half, mean + half)
     });
@@ -290,6 +298,7 @@ pub fn difference(a: &Entry, b: &Entry, confidence: f64) -> Option<Difference> {
         blocks: n,
         mean,
         interval,
+        level,
     })
 }
 
@@ -721,7 +730,7 @@ mod tests {
         assert_eq!(
             d.describe(),
             format!(
-                "+0.200 [{:+.3}, {:+.3}] over 3 seeds",
+                "+0.200 [{:+.3}, {:+.3}] over 3 seeds (95% interval)",
                 0.2 - half,
                 0.2 + half
             )
@@ -729,6 +738,39 @@ mod tests {
         let one = difference(&mk(&[0.5]), &b, 0.95).unwrap();
         assert_eq!((one.blocks, one.interval), (1, None));
         assert!(difference(&mk(&[]), &b, 0.95).is_none());
+    }
+
+    /// The interval at `2c − 1` clears 0 exactly when the one-sided test at
+    /// `c` rejects: the words and the race never disagree.
+    #[test]
+    fn the_verdict_interval_matches_the_one_sided_test() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mk = |xs: Vec<f64>| Entry {
+            key: String::new(),
+            label: String::new(),
+            text: String::new(),
+            kind: Kind::Proposal,
+            round: 1,
+            scores: xs.into_iter().enumerate().collect(),
+            status: Status::Alive,
+        };
+        for _ in 0..500 {
+            let n = rng.random_range(2..7);
+            let b: Vec<f64> = (0..n).map(|_| rng.random::<f64>()).collect();
+            let shift = rng.random::<f64>() * 0.3;
+            let a: Vec<f64> = b
+                .iter()
+                .map(|x| x + shift + 0.2 * (rng.random::<f64>() - 0.5))
+                .collect();
+            let (a, b) = (mk(a), mk(b));
+            let blocks: Vec<usize> = (0..n).collect();
+            let p = paired(&a, &b, &blocks).unwrap().p;
+            let (lo, _) = difference(&a, &b, 0.9).unwrap().interval.unwrap();
+            // inverse_cdf is good to 1e-3 relative: skip the knife-edge.
+            if (p - 0.05).abs() > 2e-3 {
+                assert_eq!(p < 0.05, lo > 0.0, "p {p} lo {lo}");
+            }
+        }
     }
 
     /// The true best, well above the others, is picked at least at the

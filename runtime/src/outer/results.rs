@@ -174,7 +174,8 @@ pub fn final_protocol(
         });
     }
     if let Some(p) = pick {
-        let (reward, _) = Reward::compile(domain, &p.search, &p.text)?;
+        let mut reward = super::search::entry_reward(domain, p.kind, &p.formula, &p.text)?;
+        reward.name = p.search.clone();
         let how = pick_words(cfg, p);
         // A reference reads as the baseline rows do; a proposal as sampled.
         let formula = match p.kind {
@@ -423,7 +424,8 @@ pub fn calibration(
             point.row = Some(r.name.clone());
             point.validation = r.mean("validation");
         } else {
-            let (reward, _) = Reward::compile(domain, &entry.label, &entry.text)?;
+            let reward =
+                super::search::entry_reward(domain, entry.kind, &entry.label, &entry.text)?;
             for (si, &seed) in seeds.iter().enumerate() {
                 let out = dir
                     .join(files::FINAL)

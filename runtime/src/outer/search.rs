@@ -233,6 +233,24 @@ pub struct RaceRun {
     pub record: InnerRecord,
 }
 
+/// What a race entry trains: a reference's file as written; a proposal as
+/// the search checked it (a complete file with its `use` line, which an
+/// external trainer receives as `reward.drl`).
+pub(super) fn entry_reward(
+    domain: &str,
+    kind: Kind,
+    label: &str,
+    text: &str,
+) -> Result<crate::reward::Reward> {
+    if kind == Kind::Proposal {
+        let compiler = corpus::compiler(domain);
+        if let (_, Some(r)) = corpus::check_formula(&compiler, text, text) {
+            return Ok(r);
+        }
+    }
+    Ok(crate::reward::Reward::compile(domain, label, text)?.0)
+}
+
 /// What the inner runs of one round share.
 struct Blocks<'a> {
     dir: &'a Path,
@@ -244,6 +262,10 @@ struct Blocks<'a> {
 }
 
 impl Blocks<'_> {
+    fn reward(&self, entry: &super::race::Entry) -> Result<crate::reward::Reward> {
+        entry_reward(self.domain, entry.kind, &entry.label, &entry.text)
+    }
+
     /// Trains `need` (`(entry, block)`) — or reads back runs that finished
     /// before a kill — and returns their scores; every run lands in `runs`.
     fn train(
@@ -279,8 +301,7 @@ impl Blocks<'_> {
             let reward = match rewards.get(&e) {
                 Some(r) => r.clone(),
                 None => {
-                    let (r, _) =
-                        crate::reward::Reward::compile(self.domain, &entry.label, &entry.text)?;
+                    let r = self.reward(entry)?;
                     rewards.insert(e, r.clone());
                     r
                 }
