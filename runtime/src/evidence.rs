@@ -190,10 +190,13 @@ pub struct RunInfo {
     pub references: Vec<(String, f64)>,
     /// The race's pick: `(kind, formula, verdict)` (absent before the race).
     pub pick: Option<(String, String, String)>,
-    /// The race's calibration: its Spearman and the `(race mean, held-out
-    /// validation)` of each finalist.
-    pub calibration: Option<(Option<f64>, Vec<(f64, f64)>)>,
+    /// The race's calibration.
+    pub calibration: Option<RunCalibration>,
 }
+
+/// A run's calibration: Spearman's correlation (absent under 3 points) and
+/// the `(race mean, held-out validation)` of each finalist.
+pub type RunCalibration = (Option<f64>, Vec<(f64, f64)>);
 
 /// Every cell of every row, from several runs.
 #[derive(Debug, Clone, Default, PartialEq)]
