@@ -273,6 +273,17 @@ fn validation(
     Ok(())
 }
 
+/// An 800 × 480 white canvas writing to `path` (its folder created).
+fn canvas(path: &Path) -> Result<DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>> {
+    register_font();
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).map_err(err)?;
+    }
+    let root = BitMapBackend::new(path, (800, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    Ok(root)
+}
+
 /// `race.png`: the last race's entries, each as its running mean over the
 /// blocks it was scored on (x: blocks), grey once retired or eliminated;
 /// references dashed, survivors coloured, the incumbent thick.
@@ -280,11 +291,8 @@ pub fn race(dir: &Path, races: &[Race]) -> Result<()> {
     let Some(race) = races.last() else {
         return Ok(());
     };
-    register_font();
-    std::fs::create_dir_all(dir).map_err(err)?;
     let path = dir.join("race.png");
-    let root = BitMapBackend::new(&path, (800, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
+    let root = canvas(&path)?;
     let n = race.config.max_blocks().max(1) as f64;
     let mut chart = ChartBuilder::on(&root)
         .caption(
@@ -433,11 +441,8 @@ pub fn splits(dir: &Path, table: &Table) -> Result<()> {
     if table.rows.is_empty() {
         return Ok(());
     }
-    register_font();
-    std::fs::create_dir_all(dir).map_err(err)?;
     let path = dir.join("splits.png");
-    let root = BitMapBackend::new(&path, (800, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
+    let root = canvas(&path)?;
     let splits = table.tests();
     let k = table.rows.len() as f64;
     let mut chart = ChartBuilder::on(&root)
@@ -561,6 +566,27 @@ mod tests {
         assert!(search > 100, "{search}");
         let (a, b, _) = count(&[]);
         assert_eq!((a, b), (0, 0));
+    }
+
+    /// The race's plot is written, survivors and references included.
+    #[test]
+    fn the_race_is_drawn() {
+        let mut r = Race::new(
+            super::super::race::RaceConfig::default(),
+            &[("o".into(), "outcome".into(), String::new())],
+        );
+        let (p, _) = r.join("p", "p", "", Kind::Proposal, 1);
+        for (i, b) in [(0, 0.1), (0, 0.2), (p, 0.3), (p, 0.5)] {
+            let k = r.entries[i].scores.len();
+            r.entries[i].scores.insert(k, b);
+        }
+        r.incumbent = Some(p);
+        let dir = std::env::temp_dir().join(format!("derl-race-plot-{}", std::process::id()));
+        race(&dir, std::slice::from_ref(&r)).unwrap();
+        let png = std::fs::metadata(dir.join("race.png")).unwrap();
+        assert!(png.len() > 1000, "{png:?}");
+        race(&dir, &[]).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
