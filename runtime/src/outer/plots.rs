@@ -98,6 +98,11 @@ fn lines_with_legend<'a, const N: usize>(
             .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
             .map_err(err)?;
     }
+    legend(chart)
+}
+
+/// The legend box every chart shares.
+fn legend<'a>(chart: &mut Chart<'a, 'a>) -> Result<()> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -173,12 +178,7 @@ pub fn outer(dir: &Path, history: &[IterationRecord], references: &[Reference]) 
                 .label(code)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart)?;
         let lens = xs(&|h| {
             h.candidates
                 .iter()
@@ -361,12 +361,7 @@ pub fn race(dir: &Path, races: &[Race]) -> Result<()> {
             .draw_series(pts.iter().map(|&p| Circle::new(p, 2, color.filled())))
             .map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
+    legend(&mut chart)?;
     root.present().map_err(err)
 }
 
