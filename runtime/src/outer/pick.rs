@@ -58,11 +58,7 @@ pub fn pick(cfg: &RunConfig, state: &RunState) -> Option<Pick> {
     let round = state.iterations_done.max(1);
     let (versus, verdict) = verdict(race, w);
     let champion = cfg.outer.population.then(|| {
-        let b = e
-            .scores
-            .iter()
-            .reduce(|a, b| if b.1 > a.1 { b } else { a })
-            .map_or(0, |(b, _)| *b);
+        let b = e.best_block().unwrap_or(0);
         policy_path(&entry_dir(cfg, round, w), b)
     });
     let start = state

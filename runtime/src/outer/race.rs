@@ -189,6 +189,15 @@ impl Entry {
         blocks.iter().map(score).sum::<f64>() / blocks.len().max(1) as f64
     }
 
+    /// The block it scored best on (the first on ties): where its best
+    /// policy is.
+    pub fn best_block(&self) -> Option<usize> {
+        self.scores
+            .iter()
+            .reduce(|a, b| if b.1 > a.1 { b } else { a })
+            .map(|(b, _)| *b)
+    }
+
     /// Mean over every scored block (0 when none).
     pub fn mean(&self) -> f64 {
         self.scores.values().sum::<f64>() / self.scores.len().max(1) as f64

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use super::config::RunConfig;
-use super::exec::{self, InnerRecord, Job, Status};
+use super::exec::{self, InnerRecord, Job};
 use super::race::{Kind, Race, RoundOutcome};
 use super::{Best, Log, RunState, files, run_with_bars, short, stream};
 use crate::gigpo::{AdvEstimator, Mode};
@@ -109,34 +109,6 @@ pub struct Candidate {
     pub dir: Option<String>,
 }
 
-impl Candidate {
-    /// Trained here and every inner run finished OK: its score may be reused
-    /// and it may be selected.
-    pub fn finished_ok(&self) -> bool {
-        self.fate == Fate::Trained
-            && !self.runs.is_empty()
-            && self.runs.iter().all(|r| r.status == Status::Ok)
-    }
-
-    /// The policy of its best-scoring run (first on ties).
-    pub fn best_policy(&self) -> Option<String> {
-        let dir = self.dir.as_ref()?;
-        let j = best_index(self.runs.iter().map(|r| r.score))?;
-        Some(policy_path(dir, j))
-    }
-}
-
-/// Index of the largest value, the first on ties.
-pub fn best_index(values: impl IntoIterator<Item = f64>) -> Option<usize> {
-    let mut best: Option<(usize, f64)> = None;
-    for (i, v) in values.into_iter().enumerate() {
-        if best.is_none_or(|(_, b)| v > b) {
-            best = Some((i, v));
-        }
-    }
-    best.map(|b| b.0)
-}
-
 /// `DIR/seed-J`: inner run `j` of a candidate directory.
 pub fn seed_dir(dir: &str, j: usize) -> String {
     format!("{dir}/seed-{j}")
@@ -168,12 +140,6 @@ pub fn entry_dir(cfg: &RunConfig, round: usize, e: usize) -> String {
     } else {
         format!("{}/e{e:03}", files::RACE)
     }
-}
-
-/// A candidate's search score: the mean of its runs' scores (a failed run
-/// counts 0; no runs, 0).
-pub fn mean_score(runs: &[InnerRecord]) -> f64 {
-    runs.iter().map(|r| r.score).sum::<f64>() / runs.len().max(1) as f64
 }
 
 /// Inner run `seed` of a candidate under the search's condition: from
@@ -835,10 +801,7 @@ fn log_round(
 fn incumbent_best(cfg: &RunConfig, race: &Race, it: usize, cands: &[Candidate]) -> Option<Best> {
     let inc = race.incumbent?;
     let e = &race.entries[inc];
-    let (&b, _) = e
-        .scores
-        .iter()
-        .reduce(|a, b| if b.1 > a.1 { b } else { a })?;
+    let b = e.best_block()?;
     let index = cands
         .iter()
         .find(|c| c.entry == Some(inc))
@@ -879,6 +842,7 @@ fn race_references(race: &Race, runs: &[RaceRun]) -> Vec<Reference> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::outer::exec::Status;
 
     /// Every block has its own seed, derived from the run's; block 0 is the
     /// seed a one-seed search always used.
@@ -897,13 +861,6 @@ mod tests {
         assert_eq!(block_dir(&cfg, 3, 7, 2), "race/e007/seed-2");
         cfg.outer.population = true;
         assert_eq!(block_dir(&cfg, 3, 7, 2), "race/round-003/e007/seed-2");
-        let rec = |score| InnerRecord {
-            score,
-            ..InnerRecord::failed(Status::Ok, String::new(), 0.0)
-        };
-        let failed = InnerRecord::failed(Status::TimedOut, "cap".into(), 1.0);
-        assert!((mean_score(&[rec(0.5), rec(0.25), failed]) - 0.25).abs() < 1e-12);
-        assert_eq!(mean_score(&[]), 0.0);
     }
 
     fn cand(index: usize, canonical: &str, fate: Fate, score: f64, start: Start) -> Candidate {
@@ -1110,11 +1067,5 @@ mod tests {
         assert_eq!(scores, [0.7, 0.0]);
         assert_eq!(samples.len(), 2);
         assert_eq!(samples[1].text, "r");
-    }
-
-    #[test]
-    fn best_index_takes_the_first_on_ties() {
-        assert_eq!(best_index([0.2, 0.9, 0.9, 0.1]), Some(1));
-        assert_eq!(best_index([]), None);
     }
 }
