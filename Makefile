@@ -35,13 +35,15 @@ derlc:
 	cargo build --release --workspace --bin derlc
 
 ## test: the whole suite: unit, integration, property, snapshot tests, the Python
-## package's tests and a short fuzz run. In two stages: every cargo build of the
-## workspace first (test-build), then the Rust tests, the Python tests and the
-## fuzz smoke side by side, since most of them keep only one core busy (torch
-## at one thread, one derl run at a time); each one's output is printed whole
-## when it ends. `make test-rust`, `test-python`, `fuzz-smoke` run one alone.
+## package's tests and a short fuzz run. Every cargo build of the workspace
+## first (test-build); then the Rust tests beside the fuzz smoke (both only
+## compute; each one's output is printed whole when it ends); the Python tests
+## last and alone, since the Ray head node they start misses its own timeouts
+## ("waiting for GCS") on a machine loaded by other steps. `make test-rust`,
+## `test-python`, `fuzz-smoke` run one alone.
 test: test-build
-	$(MAKE) --no-print-directory -j3 --output-sync=target test-rust test-python-run fuzz-smoke
+	$(MAKE) --no-print-directory -j2 --output-sync=target test-rust fuzz-smoke
+	$(MAKE) --no-print-directory test-python-run
 
 ## test-build: the test binaries, derlc, derl and the Python package, each
 ## crate compiled once (see derlc); cargo is not run again while tests run
