@@ -73,6 +73,13 @@ pub struct EnvConfig {
     /// environment's default.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub horizon: Option<usize>,
+    /// The seen families training tasks are drawn from; empty: all of them.
+    /// `derl run`'s leave-one-family-out validation sets it per inner run.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub train_families: Vec<String>,
+    /// The seen families validation tasks are drawn from; empty: all of them.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub validation_families: Vec<String>,
 }
 
 impl Default for EnvConfig {
@@ -80,6 +87,8 @@ impl Default for EnvConfig {
         EnvConfig {
             name: registry::DEFAULT.into(),
             horizon: None,
+            train_families: Vec::new(),
+            validation_families: Vec::new(),
         }
     }
 }
@@ -88,6 +97,36 @@ impl EnvConfig {
     /// The horizon of a run in `env`: the configured one or the environment's default.
     pub fn horizon_in(&self, env: &EnvInfo) -> usize {
         self.horizon.unwrap_or(env.default_horizon)
+    }
+
+    /// Checks `train_families` and `validation_families` against the seen
+    /// families of `env`: known names, each once.
+    pub fn check_families(&self, env: &EnvInfo) -> Result<(), String> {
+        for (key, list) in [
+            ("train_families", &self.train_families),
+            ("validation_families", &self.validation_families),
+        ] {
+            for (i, f) in list.iter().enumerate() {
+                if !env.seen_families.contains(&f.as_str()) {
+                    let known = if env.seen_families.is_empty() {
+                        format!("`{}` has no task families to choose from", env.name)
+                    } else {
+                        format!(
+                            "expected one of the seen families of `{}`: {}",
+                            env.name,
+                            env.seen_families.join(", ")
+                        )
+                    };
+                    return Err(format!(
+                        "env.{key}: `{f}` is not a seen family; {known} (test families are never trained or validated on)"
+                    ));
+                }
+                if list[..i].contains(f) {
+                    return Err(format!("env.{key}: `{f}` is listed twice"));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -188,6 +227,7 @@ impl TrainConfig {
                 env.max_horizon, env.name
             ));
         }
+        self.env.check_families(&env)?;
         let policy = registry::with_env(env.name, ResolvePolicy(&self.policy))??;
         self.check_values()?;
         let mut out = self.clone();

@@ -117,23 +117,49 @@ pub fn evaluate<E: Environment, P: Policy<E>>(
     horizon: usize,
     sampling: Sampling,
 ) -> Result<SplitScore> {
-    evaluate_from(env, policy, split, 0, n, horizon, sampling)
+    let tasks = TaskSlice {
+        split,
+        first: 0,
+        n,
+        among: &[],
+    };
+    evaluate_from(env, policy, tasks, horizon, sampling)
 }
 
-/// Plays tasks `first..first + n` of `split` once each (a held-out slice of
-/// a split: the final protocol's validation is not the search's).
+/// Which tasks an evaluation plays: `n` tasks of `split` from index `first`,
+/// among the families `among` (all when empty; see
+/// [`Environment::task_among`]). A held-out slice of a split: the final
+/// protocol's validation is not the search's, and leave-one-family-out
+/// validation plays one family only.
+#[derive(Debug, Clone, Copy)]
+pub struct TaskSlice<'a> {
+    /// The split.
+    pub split: Split,
+    /// The first task's index.
+    pub first: u64,
+    /// How many tasks.
+    pub n: usize,
+    /// The families drawn from (empty: every family of the split).
+    pub among: &'a [String],
+}
+
+/// Plays the tasks of `slice` once each.
 pub fn evaluate_from<E: Environment, P: Policy<E>>(
     env: &E,
     policy: &P,
-    split: Split,
-    first: u64,
-    n: usize,
+    slice: TaskSlice<'_>,
     horizon: usize,
     sampling: Sampling,
 ) -> Result<SplitScore> {
+    let TaskSlice {
+        split,
+        first,
+        n,
+        among,
+    } = slice;
     let mut rng = ChaCha8Rng::seed_from_u64(eval_seed(split));
     let tasks: Vec<E::Task> = (first..first + n as u64)
-        .map(|i| env.task(split, i))
+        .map(|i| env.task_among(split, i, among))
         .collect();
     let mut wins: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let (mut success, mut progress) = (0usize, 0.0);

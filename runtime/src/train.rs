@@ -370,7 +370,18 @@ pub fn train_in<E: Environment, P: Policy<E>>(
     // Every evaluation of this run: `n` tasks of `split` from task `first`,
     // same horizon and sampling.
     let evaluate = |policy: &P, split: Split, first: u64, n: usize| {
-        rollout::evaluate_from(env, policy, split, first, n, horizon, eval_sampling)
+        let among: &[String] = if split == Split::VALIDATION {
+            &cfg.env.validation_families
+        } else {
+            &[]
+        };
+        let tasks = rollout::TaskSlice {
+            split,
+            first,
+            n,
+            among,
+        };
+        rollout::evaluate_from(env, policy, tasks, horizon, eval_sampling)
     };
 
     let mut metrics_file = match &opts.out {
@@ -413,7 +424,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
         check_time(iteration)?;
         let it_start = Instant::now();
         let tasks: Vec<E::Task> = (0..g.tasks_per_step)
-            .map(|_| env.task(Split::TRAIN, task_rng.random()))
+            .map(|_| env.task_among(Split::TRAIN, task_rng.random(), &cfg.env.train_families))
             .collect();
         let t0 = Instant::now();
         let c0 = thread_cpu_seconds();

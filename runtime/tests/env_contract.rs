@@ -12,6 +12,7 @@
 //! equal admissible lists; the oracle solves every task of every split; the
 //! example rewards compile; the environment's policy plays it.
 
+use std::collections::BTreeSet;
 use std::path::Path;
 
 use derl_runtime::env::{self, Environment, Episode, Split, Visit};
@@ -270,6 +271,63 @@ impl Visit for OracleSolves {
                 assert_eq!(ep.progress(), 1.0);
             }
         }
+    }
+}
+
+/// The seen families are what train and validation draw, no test split
+/// trains on a family it does not hold out, and `task_among` keeps to the
+/// families it is given, deterministically, and is `task` without them.
+struct FamiliesKeepTheirTasks;
+
+impl Visit for FamiliesKeepTheirTasks {
+    type Output = ();
+    fn visit<E: Environment, P: Policy<E>>(self, env: &E) {
+        let seen = env.seen_families();
+        for split in [Split::TRAIN, Split::VALIDATION] {
+            let drawn: BTreeSet<&str> = (0..400).map(|i| env.family(&env.task(split, i))).collect();
+            let want: BTreeSet<&str> = seen.iter().copied().collect();
+            assert_eq!(
+                drawn,
+                want,
+                "{} {split}: families drawn vs seen_families",
+                env.name()
+            );
+            for &f in seen {
+                let among = [f.to_string()];
+                for i in 0..40 {
+                    let t = env.task_among(split, i, &among);
+                    assert_eq!(env.family(&t), f, "{} {split} task {i}", env.name());
+                    let again = env.task_among(split, i, &among);
+                    assert_eq!(env.goal_text(&t), env.goal_text(&again));
+                    assert_eq!(env.describe(&t), env.describe(&again));
+                }
+                // Distinct indices give (almost always) distinct tasks.
+                let texts: BTreeSet<String> = (0..40)
+                    .map(|i| {
+                        let t = env.task_among(split, i, &among);
+                        format!("{} | {}", env.goal_text(&t), env.describe(&t))
+                    })
+                    .collect();
+                assert!(
+                    texts.len() >= 30,
+                    "{} {split} {f}: {} distinct of 40",
+                    env.name(),
+                    texts.len()
+                );
+            }
+            for i in 0..20 {
+                let (a, b) = (env.task(split, i), env.task_among(split, i, &[]));
+                assert_eq!(env.goal_text(&a), env.goal_text(&b));
+                assert_eq!(env.describe(&a), env.describe(&b));
+            }
+        }
+    }
+}
+
+#[test]
+fn task_among_draws_only_the_families_it_is_given() {
+    for name in env::names() {
+        env::with_env(name, FamiliesKeepTheirTasks).unwrap();
     }
 }
 

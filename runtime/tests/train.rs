@@ -145,12 +145,59 @@ fn evaluation_uses_the_training_temperature_and_the_validation_slice() {
             temperature: t,
             greedy: false,
         };
-        rollout::evaluate_from(&env, &r.policy, Split::VALIDATION, first, 24, 50, s).unwrap()
+        let tasks = rollout::TaskSlice {
+            split: Split::VALIDATION,
+            first,
+            n: 24,
+            among: &[],
+        };
+        rollout::evaluate_from(&env, &r.policy, tasks, 50, s).unwrap()
     };
     assert_eq!(r.result.summary.validation, at(0.05, 500));
     // The comparison can tell the temperatures and the slices apart.
     assert_ne!(at(0.05, 500), at(1.0, 500));
     assert_ne!(at(0.05, 500), at(0.05, 0));
+}
+
+/// `env.validation_families` restricts validation (leave-one-family-out):
+/// every validation task of the run is of the held-out family, and a
+/// training restriction changes the run (it trains on other tasks).
+#[test]
+fn validation_and_training_keep_to_their_families() {
+    let mut cfg = TrainConfig::default();
+    cfg.grpo.max_steps = 2;
+    cfg.eval.validation_tasks = 24;
+    cfg.env.validation_families = vec!["heat_and_place".into()];
+    let env = Household;
+    let run = |cfg: &TrainConfig| -> train::Trained<ActionMlp> {
+        train::train_in(&env, cfg, &avg_reward(), &TrainOptions::default()).unwrap()
+    };
+    let held = run(&cfg);
+    let v = &held.result.summary.validation;
+    assert_eq!(v.episodes, 24);
+    assert_eq!(
+        v.by_task.keys().collect::<Vec<_>>(),
+        ["heat_and_place"],
+        "{v:?}"
+    );
+    cfg.env.train_families = vec!["pick_and_place".into(), "clean_and_place".into()];
+    let restricted = run(&cfg);
+    let rewards = |t: &train::Trained<ActionMlp>| -> Vec<f64> {
+        t.result.metrics.iter().map(|m| m.reward_mean).collect()
+    };
+    assert_eq!(
+        rewards(&held),
+        rewards(&run(&{
+            let mut c = cfg.clone();
+            c.env.train_families.clear();
+            c
+        }))
+    );
+    assert_ne!(
+        rewards(&held),
+        rewards(&restricted),
+        "training on two families draws other tasks"
+    );
 }
 
 #[test]

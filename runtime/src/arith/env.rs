@@ -127,6 +127,9 @@ impl Environment for Arith {
             problem: Arc::new(p),
         }
     }
+    fn seen_families(&self) -> &'static [&'static str] {
+        &problem::Tier::NAMES
+    }
     fn family(&self, task: &Task) -> &'static str {
         task.problem.tier.name()
     }

@@ -46,9 +46,11 @@ pub enum Tier {
 impl Tier {
     /// Both tiers.
     pub const ALL: [Tier; 2] = [Tier::Gsm, Tier::Math];
+    /// Their names: the families train and validation draw from.
+    pub const NAMES: [&'static str; 2] = [Tier::ALL[0].name(), Tier::ALL[1].name()];
 
     /// The tier's name.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Tier::Gsm => "gsm",
             Tier::Math => "math",

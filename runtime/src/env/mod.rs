@@ -68,6 +68,10 @@ impl Serialize for Split {
     }
 }
 
+/// The most tasks [`Environment::task_among`] draws for one restricted task.
+/// With a family of share 1/4 the chance of needing more is 0.75^4096.
+pub const MAX_DRAWS: u64 = 4096;
+
 /// The identity of an episode's state, for step-level credit assignment
 /// (GiGPO groups the steps of one task group by anchor state).
 ///
@@ -217,6 +221,37 @@ pub trait Environment: Send + Sync + 'static {
 
     /// The task's family (task type), the key of per-family success.
     fn family(&self, task: &Self::Task) -> &'static str;
+
+    /// The families `train` and `validation` draw from (the seen task
+    /// types; the test splits may hold others), in a fixed order. Empty when
+    /// the environment's tasks have no families worth holding out.
+    fn seen_families(&self) -> &'static [&'static str] {
+        &[]
+    }
+
+    /// Task `index` of `split` among the tasks whose family is in `among`
+    /// (every task of the split when `among` is empty): deterministic, as
+    /// [`Environment::task`]. Leave-one-family-out validation trains on some
+    /// seen families and validates on another with it.
+    ///
+    /// The default draws tasks of `split` at indices derived from `index`
+    /// (itself first, then a hash stream) until one is of a family in
+    /// `among`, so a family of share `p` costs `1/p` generations a task.
+    /// `among` must name families `split` holds (callers check names against
+    /// [`Environment::seen_families`]); a family it never yields ends the
+    /// search after [`MAX_DRAWS`] draws with the last task drawn.
+    fn task_among(&self, split: Split, index: u64, among: &[String]) -> Self::Task {
+        let mut task = self.task(split, index);
+        let mut draw = 0u64;
+        while !among.is_empty()
+            && draw < MAX_DRAWS
+            && !among.iter().any(|f| f == self.family(&task))
+        {
+            draw += 1;
+            task = self.task(split, crate::seed::stream_seed(index, draw));
+        }
+        task
+    }
 
     /// The goal as the player reads it.
     fn goal_text(&self, task: &Self::Task) -> String;

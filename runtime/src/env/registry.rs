@@ -67,6 +67,8 @@ pub struct EnvInfo {
     pub default_horizon: usize,
     /// Hand-written formulas for the SFT corpus.
     pub example_rewards: Vec<&'static str>,
+    /// The families train and validation draw from (empty: no families).
+    pub seen_families: Vec<&'static str>,
 }
 
 struct Info;
@@ -83,6 +85,7 @@ impl Visit for Info {
             max_horizon: env.max_horizon(),
             default_horizon: env.default_horizon(),
             example_rewards: env.example_rewards().to_vec(),
+            seen_families: env.seen_families().to_vec(),
         }
     }
 }

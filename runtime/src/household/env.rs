@@ -54,6 +54,9 @@ impl Environment for Household {
     fn task(&self, split: Split, index: u64) -> Task {
         task::generate(own_split(split), index)
     }
+    fn seen_families(&self) -> &'static [&'static str] {
+        &task::TaskType::SEEN_NAMES
+    }
     fn family(&self, task: &Task) -> &'static str {
         task.goal.task.name()
     }

@@ -61,11 +61,19 @@ impl TaskType {
         TaskType::HeatAndPlace,
         TaskType::ExamineInLight,
     ];
+    /// The names of [`TaskType::SEEN`], in that order: the families
+    /// leave-one-family-out validation rotates over.
+    pub const SEEN_NAMES: [&'static str; 4] = [
+        TaskType::SEEN[0].name(),
+        TaskType::SEEN[1].name(),
+        TaskType::SEEN[2].name(),
+        TaskType::SEEN[3].name(),
+    ];
     /// Types held out for L2: never trained on.
     pub const HELD_OUT: [TaskType; 2] = [TaskType::CoolAndPlace, TaskType::PickTwoAndPlace];
 
     /// The name files use (`pick_and_place`; the serde name).
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             TaskType::PickAndPlace => "pick_and_place",
             TaskType::CleanAndPlace => "clean_and_place",

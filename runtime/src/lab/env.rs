@@ -46,6 +46,9 @@ impl Environment for Lab {
     fn task(&self, split: Split, index: u64) -> Task {
         task::generate(split.name(), index)
     }
+    fn seen_families(&self) -> &'static [&'static str] {
+        &task::Family::SEEN_NAMES
+    }
     fn family(&self, task: &Task) -> &'static str {
         task.goal.family.name()
     }

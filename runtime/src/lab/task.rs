@@ -52,11 +52,19 @@ impl Family {
         Family::GrowPlant,
         Family::FindLiving,
     ];
+    /// The names of [`Family::SEEN`], in that order: the families
+    /// leave-one-family-out validation rotates over.
+    pub const SEEN_NAMES: [&'static str; 4] = [
+        Family::SEEN[0].name(),
+        Family::SEEN[1].name(),
+        Family::SEEN[2].name(),
+        Family::SEEN[3].name(),
+    ];
     /// Held out for L2.
     pub const HELD_OUT: [Family; 2] = [Family::Conductivity, Family::PaintMixing];
 
     /// The name files use.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Family::ChangeState => "change_state",
             Family::MeasureTemperature => "measure_temperature",

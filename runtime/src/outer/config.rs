@@ -74,6 +74,14 @@ pub struct OuterConfig {
     /// get. The pick is never worse than the best of them on validation
     /// (docs/derl-run.md: *improve my reward* and *find a reward*).
     pub references: Vec<PathBuf>,
+    /// What the search validates on: `held-out-family` (each inner run of
+    /// the race trains on the seen families but one and is scored on that
+    /// one, rotating over the race's blocks) or `seen` (trains and validates
+    /// on every seen family). Unset: `held-out-family` where the environment
+    /// has at least three seen families, else `seen` (docs/derl-run.md).
+    /// The final protocol always trains on every seen family.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation: Option<Validation>,
     /// Where inner runs execute: `local` (threads of this process, external
     /// commands as child processes) or `ray` (one task per inner run on the
     /// Ray cluster at `ray_address`; docs/scale-out.md).
@@ -92,6 +100,21 @@ pub struct OuterConfig {
     /// the active virtualenv, else on PATH.
     pub ray_python: String,
 }
+
+/// `outer.validation`: what the search's inner runs are scored on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Validation {
+    /// Leave one family out: train on the seen families but one, validate
+    /// on it (model selection under distribution shift).
+    HeldOutFamily,
+    /// Train and validate on the seen families.
+    Seen,
+}
+
+/// Seen families an environment needs for `held-out-family` by default
+/// (with two, each inner run would train on one family).
+pub const HELD_OUT_DEFAULT_MIN_FAMILIES: usize = 3;
 
 /// Where inner runs execute.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -116,6 +139,7 @@ impl Default for OuterConfig {
             eval_every: 5,
             inner_seeds: None,
             references: vec!["outcome.drl".into()],
+            validation: None,
             executor: Executor::Local,
             ray_address: None,
             ray_num_cpus: 1.0,
@@ -252,6 +276,7 @@ impl RunConfig {
                 "outer.references is empty: the race needs at least one reference, e.g. [\"outcome.drl\"] (the outcome-only reward)".into(),
             );
         }
+        self.check_validation()?;
         if o.executor == Executor::Ray {
             if o.ray_address.as_deref().is_none_or(|a| a.trim().is_empty()) {
                 return Err(
@@ -284,6 +309,43 @@ impl RunConfig {
         }
         if !(f.time_limit_s.is_finite() && f.time_limit_s >= 0.0) {
             return Err("final.time_limit_s must be a number >= 0 (0 = no limit)".into());
+        }
+        Ok(())
+    }
+
+    /// `outer.validation`, or the environment's default when unset.
+    pub fn validation(&self) -> Validation {
+        let seen = crate::env::info(&self.inner.env.name).map_or(0, |e| e.seen_families.len());
+        self.outer
+            .validation
+            .unwrap_or(if seen >= HELD_OUT_DEFAULT_MIN_FAMILIES {
+                Validation::HeldOutFamily
+            } else {
+                Validation::Seen
+            })
+    }
+
+    fn check_validation(&self) -> Result<(), String> {
+        if self.validation() != Validation::HeldOutFamily {
+            return Ok(());
+        }
+        let env = crate::env::info(&self.inner.env.name)?;
+        if env.seen_families.len() < 2 {
+            return Err(format!(
+                "outer.validation = \"held-out-family\" needs at least two seen task families; `{}` has {}: set outer.validation = \"seen\"",
+                env.name,
+                env.seen_families.len()
+            ));
+        }
+        for (key, list) in [
+            ("train_families", &self.inner.env.train_families),
+            ("validation_families", &self.inner.env.validation_families),
+        ] {
+            if !list.is_empty() {
+                return Err(format!(
+                    "inner.env.{key} is set, but outer.validation = \"held-out-family\" chooses the families of every inner run: remove it, or set outer.validation = \"seen\" to train and validate on the families you list"
+                ));
+            }
         }
         Ok(())
     }
@@ -388,6 +450,62 @@ mod tests {
         .unwrap();
         assert!(c.validate().is_ok());
         assert_eq!(toml::from_str::<RunConfig>(&c.to_toml()).unwrap(), c);
+    }
+
+    /// `outer.validation` defaults by the environment's seen families, and
+    /// the combinations that cannot work are errors naming the key.
+    #[test]
+    fn validation_defaults_to_held_out_family_where_there_are_families() {
+        let cfg = |t: &str| toml::from_str::<RunConfig>(t).unwrap();
+        let in_env =
+            |name: &str, rest: &str| cfg(&format!("{rest}\n[inner.env]\nname = \"{name}\"\n"));
+        for name in crate::env::names() {
+            let n = crate::env::info(name).unwrap().seen_families.len();
+            let c = in_env(name, "");
+            let want = if n >= HELD_OUT_DEFAULT_MIN_FAMILIES {
+                Validation::HeldOutFamily
+            } else {
+                Validation::Seen
+            };
+            assert_eq!(c.validation(), want, "{name}");
+            assert!(c.validate().is_ok(), "{name}");
+            let held = in_env(name, "[outer]\nvalidation = \"held-out-family\"");
+            assert_eq!(held.validate().is_ok(), n >= 2, "{name}");
+        }
+        let c = cfg("[outer]\nvalidation = \"seen\"\n");
+        assert_eq!(c.validation(), Validation::Seen);
+        assert_eq!(toml::from_str::<RunConfig>(&c.to_toml()).unwrap(), c);
+        let e = toml::from_str::<RunConfig>("[outer]\nvalidation = \"unseen\"\n").unwrap_err();
+        assert!(e.to_string().contains("held-out-family"), "{e}");
+        // The default environment has four seen families; the search
+        // chooses an inner run's families, so a list of the user's conflicts.
+        let seen = crate::env::info(crate::env::registry::DEFAULT)
+            .unwrap()
+            .seen_families;
+        assert_eq!(cfg("").validation(), Validation::HeldOutFamily, "{seen:?}");
+        let c = cfg(&format!(
+            "[inner.env]\ntrain_families = [\"{}\"]\n",
+            seen[0]
+        ));
+        let e = c.validate().unwrap_err();
+        assert!(
+            e.contains("inner.env.train_families") && e.contains("seen"),
+            "{e}"
+        );
+        let seen_mode = "[outer]\nvalidation = \"seen\"\n[inner.env]\n";
+        let c = cfg(&format!("{seen_mode}train_families = [\"{}\"]\n", seen[0]));
+        assert!(c.validate().is_ok());
+        // Unknown (or test) families are refused with the seen ones listed.
+        let c = cfg(&format!(
+            "{seen_mode}validation_families = [\"no_such_family\"]\n"
+        ));
+        let e = c.validate().unwrap_err();
+        assert!(e.contains("no_such_family") && e.contains(seen[1]), "{e}");
+        let c = cfg(&format!(
+            "{seen_mode}train_families = [\"{0}\", \"{0}\"]\n",
+            seen[0]
+        ));
+        assert!(c.validate().unwrap_err().contains("twice"));
     }
 
     /// Five outer seeds give fifteen distinct final runs per row; a config

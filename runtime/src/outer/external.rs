@@ -7,8 +7,10 @@
 //!   file with its `use DOMAIN;`) and the inner run's config (`inner.toml`:
 //!   seed, budget, evaluation); environment variables name them and the rest
 //!   ([`vars`]), and `{formula}`, `{seed}`, `{out}`, `{result}`, `{config}`,
-//!   `{domain}`, `{max_steps}`, `{init}` in the arguments are replaced by the
-//!   same values;
+//!   `{domain}`, `{max_steps}`, `{init}`, `{train_families}`,
+//!   `{validation_families}` in the arguments are replaced by the same
+//!   values (with leave-one-family-out validation, the program must train
+//!   and validate on the families they name);
 //! - **out**: `score.json` in the output directory ([`TrainerResult`]): the
 //!   validation score, optionally the validation curve, test-split successes
 //!   and metrics;
@@ -87,6 +89,18 @@ pub fn vars(job: &Job, out: &Path) -> Result<Vec<(&'static str, &'static str, St
             "DERL_TESTS",
             "{tests}",
             if job.evaluate_tests { "1" } else { "0" }.to_string(),
+        ),
+        // Leave-one-family-out validation: the families to train and to
+        // validate on, comma-separated (empty: every seen family).
+        (
+            "DERL_TRAIN_FAMILIES",
+            "{train_families}",
+            job.cfg.env.train_families.join(","),
+        ),
+        (
+            "DERL_VALIDATION_FAMILIES",
+            "{validation_families}",
+            job.cfg.env.validation_families.join(","),
         ),
     ];
     if let Some(init) = &job.init {

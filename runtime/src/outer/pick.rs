@@ -158,7 +158,8 @@ pub fn write_race_json(
             } else {
                 cfg.inner.grpo.max_steps
             };
-            serde_json::json!({"block": b, "seed": block_seed(cfg, b), "max_steps": steps})
+            serde_json::json!({"block": b, "seed": block_seed(cfg, b), "max_steps": steps,
+                               "families": super::search::block_families(cfg, b)})
         })
         .collect();
     let doc = serde_json::json!({

@@ -126,6 +126,44 @@ pub fn block_seed(cfg: &RunConfig, b: usize) -> u64 {
     stream(cfg.seed, 10_000 + b as u64)
 }
 
+/// The families of race block `b` under leave-one-family-out validation:
+/// its inner runs train on `train` and are scored on `held_out`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct BlockFamilies {
+    /// The seen families training draws from (all but `held_out`).
+    pub train: Vec<String>,
+    /// The seen family validation draws from.
+    pub held_out: String,
+}
+
+/// What block `b` trains and validates on: with `outer.validation =
+/// "held-out-family"`, seen family `order[b mod n]` is held out, where
+/// `order` is a permutation of the seen families drawn from the run's seed.
+/// Every entry of the race gets the same family on the same block (the
+/// blocks stay common random numbers), each family is held out once every
+/// `n` blocks, and over outer seeds each is stage 1's family equally often.
+/// `None` with `outer.validation = "seen"` (the inner config decides).
+pub fn block_families(cfg: &RunConfig, b: usize) -> Option<BlockFamilies> {
+    use rand::seq::SliceRandom;
+    if cfg.validation() != super::config::Validation::HeldOutFamily {
+        return None;
+    }
+    let seen = crate::env::info(&cfg.inner.env.name).ok()?.seen_families;
+    if seen.len() < 2 {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..seen.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(stream(cfg.seed, 20_000)));
+    let held = order[b % seen.len()];
+    Some(BlockFamilies {
+        train: (0..seen.len())
+            .filter(|&i| i != held)
+            .map(|i| seen[i].to_string())
+            .collect(),
+        held_out: seen[held].to_string(),
+    })
+}
+
 /// Where entry `e`'s run on block `b` lives, relative to the run directory:
 /// `race/eNNN/seed-B` (DERL: one race over the whole run) or
 /// `race/round-RRR/eNNN/seed-B` (DERL-pop: a race per round, from its start).
@@ -284,6 +322,10 @@ impl Blocks<'_> {
             );
             if cfg.race.at_final_budget(b) {
                 job.cfg.grpo.max_steps = cfg.final_max_steps();
+            }
+            if let Some(f) = block_families(cfg, b) {
+                job.cfg.env.train_families = f.train;
+                job.cfg.env.validation_families = vec![f.held_out];
             }
             jobs.push(job);
             slots.push(k);
@@ -861,6 +903,44 @@ mod tests {
         assert_eq!(block_dir(&cfg, 3, 7, 2), "race/e007/seed-2");
         cfg.outer.population = true;
         assert_eq!(block_dir(&cfg, 3, 7, 2), "race/round-003/e007/seed-2");
+    }
+
+    /// Leave-one-family-out: each block holds out one seen family and trains
+    /// on the others; over `n` consecutive blocks every family is held out
+    /// once; the order follows the run's seed; `seen` validation has none.
+    #[test]
+    fn blocks_rotate_the_held_out_family() {
+        let seen = crate::env::info(crate::env::registry::DEFAULT)
+            .unwrap()
+            .seen_families;
+        let n = seen.len();
+        let mut orders = HashSet::new();
+        for s in 0..6 {
+            let cfg = RunConfig {
+                seed: s,
+                ..RunConfig::default()
+            };
+            let held: Vec<String> = (0..2 * n)
+                .map(|b| {
+                    let f = block_families(&cfg, b).unwrap();
+                    assert_eq!(f.train.len(), n - 1);
+                    assert!(!f.train.contains(&f.held_out));
+                    assert!(seen.contains(&f.held_out.as_str()));
+                    f.held_out
+                })
+                .collect();
+            assert_eq!(
+                held[..n].iter().collect::<HashSet<_>>().len(),
+                n,
+                "{held:?}"
+            );
+            assert_eq!(held[..n], held[n..], "the rotation repeats");
+            orders.insert(held[..n].to_vec());
+        }
+        assert!(orders.len() > 1, "the order follows the run's seed");
+        let mut cfg = RunConfig::default();
+        cfg.outer.validation = Some(super::super::config::Validation::Seen);
+        assert_eq!(block_families(&cfg, 0), None);
     }
 
     fn cand(index: usize, canonical: &str, fate: Fate, score: f64, start: Start) -> Candidate {
