@@ -124,6 +124,9 @@ pub struct IterationMetrics {
     /// Validation success, when evaluated at this iteration.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub validation_success: Option<f64>,
+    /// Validation progress (mean milestone share), when evaluated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_progress: Option<f64>,
     /// GiGPO only: its step groups this iteration.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub step_groups: Option<StepGroups>,
@@ -474,7 +477,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
         })?;
         timings.update_s += t2.elapsed().as_secs_f64();
 
-        let validation_success =
+        let validation =
             if cfg.eval.every > 0 && iteration % cfg.eval.every == 0 && iteration < g.max_steps {
                 let t3 = Instant::now();
                 let c3 = thread_cpu_seconds();
@@ -486,7 +489,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
                 )?;
                 timings.eval_s += t3.elapsed().as_secs_f64();
                 phases.eval_s += cpu_since(c3);
-                Some(v.success)
+                Some(v)
             } else {
                 None
             };
@@ -498,9 +501,10 @@ pub fn train_in<E: Environment, P: Policy<E>>(
             g.num_generations,
             stats,
             it_start,
-            validation_success,
+            validation.as_ref().map(|v| v.success),
         );
         m.step_groups = step_groups;
+        m.validation_progress = validation.map(|v| v.progress);
         bar.set_message(format!(
             "reward {:.3} success {:.2}",
             m.reward_mean, m.success_rate
@@ -606,6 +610,7 @@ fn iteration_metrics(
         env_steps: batch.steps(),
         seconds: start.elapsed().as_secs_f64(),
         validation_success,
+        validation_progress: None,
         step_groups: None,
     }
 }

@@ -44,6 +44,20 @@ pub enum Score {
     Auc,
 }
 
+/// `outer.measure`: what a validation evaluation measures, the quantity
+/// `outer.score` reads off the built-in trainer's validation curve.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Measure {
+    /// The share of validation tasks solved (what the tables report).
+    #[default]
+    Success,
+    /// The mean share of each validation task's milestones reached (1 on
+    /// success): graded where success is still 0, e.g. on a held-out family
+    /// at the search's budget.
+    Progress,
+}
+
 /// `[outer]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -62,6 +76,10 @@ pub struct OuterConfig {
     pub inner_time_limit_s: f64,
     /// What a candidate is scored by: `auc` or `final` (validation only).
     pub score: Score,
+    /// What validation measures for that score: `success` or `progress`
+    /// (the built-in trainer; an external trainer reports its own, told by
+    /// `DERL_MEASURE`). The final protocol's table is always success.
+    pub measure: Measure,
     /// Validation every this many steps of a candidate's inner run (the
     /// points of the `auc` score; 0 = only at the end, allowed with `final`).
     pub eval_every: usize,
@@ -136,6 +154,7 @@ impl Default for OuterConfig {
             workers: 0,
             inner_time_limit_s: 120.0,
             score: Score::Auc,
+            measure: Measure::Success,
             eval_every: 5,
             inner_seeds: None,
             references: vec!["outcome.drl".into()],
@@ -472,6 +491,11 @@ mod tests {
             let held = in_env(name, "[outer]\nvalidation = \"held-out-family\"");
             assert_eq!(held.validate().is_ok(), n >= 2, "{name}");
         }
+        let c = cfg("[outer]\nmeasure = \"progress\"\n");
+        assert_eq!(c.outer.measure, Measure::Progress);
+        assert_eq!(cfg("").outer.measure, Measure::Success);
+        let e = toml::from_str::<RunConfig>("[outer]\nmeasure = \"reward\"\n").unwrap_err();
+        assert!(e.to_string().contains("progress"), "{e}");
         let c = cfg("[outer]\nvalidation = \"seen\"\n");
         assert_eq!(c.validation(), Validation::Seen);
         assert_eq!(toml::from_str::<RunConfig>(&c.to_toml()).unwrap(), c);

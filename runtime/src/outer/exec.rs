@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use super::config::Score;
+use super::config::{Measure, Score};
 use crate::config::TrainConfig;
 use crate::reward::Reward;
 use crate::rollout::SplitScore;
@@ -129,6 +129,8 @@ pub struct Job {
     pub evaluate_tests: bool,
     /// How the record's score is read off the validation curve.
     pub score: Score,
+    /// What the curve measures (the built-in trainer's runs).
+    pub measure: Measure,
     /// The policy cache shared by the run's inner runs ([`TrainOptions::cache`]).
     pub cache: Option<PathBuf>,
 }
@@ -192,22 +194,37 @@ pub fn read_record(dir: &Path) -> Option<InnerRecord> {
     rec.status.is_outcome().then_some(rec)
 }
 
-/// Turns what `train` returned (or its panic) into a record scored by `kind`.
+/// The record of a run that did not give a result (`reason`).
+pub fn failed_record(reason: &'static str) -> InnerRecord {
+    record_of(Err(Box::new(reason)), 0.0, Score::Final, Measure::Success)
+}
+
+/// Turns what `train` returned (or its panic) into a record scored by `kind`
+/// on its validation curve of `measure`.
 pub fn record_of(
     r: std::thread::Result<Result<TrainResult, TrainError>>,
     seconds: f64,
     kind: Score,
+    measure: Measure,
 ) -> InnerRecord {
     let failed = |status, reason: String| InnerRecord::failed(status, reason, seconds);
     match r {
         Ok(Ok(t)) => {
             let n = t.metrics.len().max(1) as f64;
+            let point = |m: &IterationMetrics| match measure {
+                Measure::Success => m.validation_success,
+                Measure::Progress => m.validation_progress,
+            };
             let mut curve: Vec<(usize, f64)> = t
                 .metrics
                 .iter()
-                .filter_map(|m| m.validation_success.map(|v| (m.iteration, v)))
+                .filter_map(|m| point(m).map(|v| (m.iteration, v)))
                 .collect();
-            curve.push((t.summary.iterations, t.summary.validation.success));
+            let end = match measure {
+                Measure::Success => t.summary.validation.success,
+                Measure::Progress => t.summary.validation.progress,
+            };
+            curve.push((t.summary.iterations, end));
             let score = score_of(&curve, kind);
             if !score.is_finite() {
                 return failed(Status::NonFinite, format!("validation score is {score}"));
@@ -296,7 +313,7 @@ pub fn run_jobs(
                     };
                     let r =
                         catch_unwind(AssertUnwindSafe(|| trainer(&job.cfg, &job.reward, &opts)));
-                    let rec = record_of(r, start.elapsed().as_secs_f64(), job.score);
+                    let rec = record_of(r, start.elapsed().as_secs_f64(), job.score, job.measure);
                     // Persist before reporting: a finished run survives a kill.
                     let _ = super::fsx::write_json(&job.out.join(RESULT_FILE), &rec);
                     let _ = tx.send(Event::Finished(i, rec));
@@ -312,9 +329,7 @@ pub fn run_jobs(
         }
     });
     out.into_iter()
-        .map(|r| {
-            r.unwrap_or_else(|| record_of(Err(Box::new("worker thread died")), 0.0, Score::Final))
-        })
+        .map(|r| r.unwrap_or_else(|| failed_record("worker thread died")))
         .collect()
 }
 
@@ -343,6 +358,7 @@ mod tests {
                 init: None,
                 evaluate_tests: false,
                 score: Score::Auc,
+                measure: Measure::Success,
                 cache: None,
             })
             .collect();
@@ -386,6 +402,36 @@ mod tests {
         assert!(read_record(&dir.join("j3")).is_none());
         assert!(read_record(&dir.join("j0")).is_none());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `outer.measure`: the record's curve and score are validation success
+    /// or validation progress, point for point from the same run.
+    #[test]
+    fn the_curve_measures_success_or_progress() {
+        let env = crate::env::info(&TrainConfig::default().env.name).unwrap();
+        let (domain, outcome) = (env.domain, env.primitives[0]);
+        let text = format!("use {domain};\nreward {outcome};\n");
+        let reward = Reward::compile(domain, "outcome", &text).unwrap().0;
+        let mut cfg = TrainConfig::default();
+        cfg.grpo.max_steps = 4;
+        cfg.eval.every = 2;
+        cfg.eval.validation_tasks = 16;
+        let run = || Ok(crate::train::train(&cfg, &reward, &TrainOptions::default()));
+        let t = crate::train::train(&cfg, &reward, &TrainOptions::default()).unwrap();
+        let success = record_of(run(), 0.0, Score::Auc, Measure::Success);
+        let progress = record_of(run(), 0.0, Score::Auc, Measure::Progress);
+        let steps = |r: &InnerRecord| r.curve.iter().map(|p| p.0).collect::<Vec<_>>();
+        assert_eq!(steps(&success), [2, 4]);
+        assert_eq!(steps(&progress), [2, 4]);
+        assert_eq!(success.curve[1].1, t.summary.validation.success);
+        assert_eq!(progress.curve[1].1, t.summary.validation.progress);
+        assert_eq!(
+            progress.curve[0].1,
+            t.metrics[1].validation_progress.unwrap()
+        );
+        // An untrained policy reaches milestones long before it solves tasks.
+        assert!(progress.score > success.score, "{progress:?} {success:?}");
+        assert_eq!(progress.score, auc(&progress.curve));
     }
 
     #[test]

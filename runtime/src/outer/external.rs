@@ -25,7 +25,7 @@ use std::sync::atomic::AtomicBool;
 
 use serde::Deserialize;
 
-use super::config::Score;
+use super::config::{Measure, Score};
 use super::exec::{InnerRecord, Job, SplitResult, Status, score_of};
 use super::task::{Outcome, Task};
 
@@ -92,6 +92,15 @@ pub fn vars(job: &Job, out: &Path) -> Result<Vec<(&'static str, &'static str, St
         ),
         // Leave-one-family-out validation: the families to train and to
         // validate on, comma-separated (empty: every seen family).
+        (
+            "DERL_MEASURE",
+            "{measure}",
+            match job.measure {
+                Measure::Success => "success",
+                Measure::Progress => "progress",
+            }
+            .to_string(),
+        ),
         (
             "DERL_TRAIN_FAMILIES",
             "{train_families}",
@@ -278,6 +287,7 @@ mod tests {
             init: None,
             evaluate_tests: false,
             score: Score::Auc,
+            measure: Measure::Success,
             cache: None,
         }
     }

@@ -16,7 +16,7 @@ use std::path::Path;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::config::{RunConfig, Score};
+use super::config::{Measure, RunConfig, Score};
 use super::exec::{self, InnerRecord, Job, Status};
 use super::pick::Pick;
 use super::race::Kind;
@@ -233,6 +233,7 @@ pub fn final_protocol(
                 init: row.init.clone(),
                 evaluate_tests: true,
                 score: Score::Final,
+                measure: Measure::Success,
                 cache: Some(dir.join(super::files::CACHE)),
             });
             slots.push((ri, si));
@@ -251,11 +252,7 @@ pub fn final_protocol(
             seeds: seeds.clone(),
             runs: recs
                 .into_iter()
-                .map(|r| {
-                    r.unwrap_or_else(|| {
-                        exec::record_of(Err(Box::new("not run")), 0.0, Score::Final)
-                    })
-                })
+                .map(|r| r.unwrap_or_else(|| exec::failed_record("not run")))
                 .collect(),
         })
         .collect();
@@ -432,9 +429,7 @@ pub fn calibration(
                     .join("calibration")
                     .join(format!("e{e:03}"))
                     .join(format!("seed-{seed}"));
-                point
-                    .runs
-                    .push(exec::record_of(Err(Box::new("not run")), 0.0, Score::Final));
+                point.runs.push(exec::failed_record("not run"));
                 if let Some(rec) = exec::read_record(&out) {
                     point.runs[si] = rec;
                     continue;
@@ -452,6 +447,7 @@ pub fn calibration(
                     init: init.clone(),
                     evaluate_tests: false,
                     score: Score::Final,
+                    measure: Measure::Success,
                     cache: Some(dir.join(files::CACHE)),
                 });
                 slots.push((points.len(), si));

@@ -206,6 +206,7 @@ pub(super) fn candidate_job(
         },
         evaluate_tests: false,
         score: cfg.outer.score,
+        measure: cfg.outer.measure,
         cache: Some(dir.join(super::files::CACHE)),
     }
 }
@@ -343,8 +344,7 @@ impl Blocks<'_> {
         }
         let mut scores = Vec::with_capacity(need.len());
         for (&(e, b), rec) in need.iter().zip(recs) {
-            let record = rec
-                .unwrap_or_else(|| exec::record_of(Err(Box::new("not run")), 0.0, cfg.outer.score));
+            let record = rec.unwrap_or_else(|| exec::failed_record("not run"));
             scores.push(record.score);
             runs.push(RaceRun {
                 entry: e,

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use super::config::Score;
+use super::config::{Measure, Score};
 use super::exec::{self, InnerRecord, Job, RESULT_FILE, Status};
 use super::external::time_limit;
 use super::task::{Outcome, Task};
@@ -40,6 +40,9 @@ pub struct Spec {
     pub evaluate_tests: bool,
     /// How the record is scored.
     pub score: Score,
+    /// What its validation curve measures.
+    #[serde(default)]
+    pub measure: Measure,
     /// Wall-time cap in seconds from the command's start (0 = none).
     pub time_limit_s: f64,
     /// The policy cache shared by the run's inner runs.
@@ -67,6 +70,7 @@ pub fn task(job: &Job, exe: &Path, limit_s: f64) -> Result<Task, String> {
             .map(|p| std::path::absolute(p).unwrap_or_else(|_| p.clone())),
         evaluate_tests: job.evaluate_tests,
         score: job.score,
+        measure: job.measure,
         time_limit_s: limit,
         cache: job
             .cache
@@ -145,6 +149,6 @@ pub fn main(spec_path: &Path) -> Result<()> {
         let (reward, _) = Reward::compile(domain, &spec.name, &spec.formula)?;
         crate::train::train(&spec.cfg, &reward, &opts)
     }));
-    let rec = exec::record_of(r, start.elapsed().as_secs_f64(), spec.score);
+    let rec = exec::record_of(r, start.elapsed().as_secs_f64(), spec.score, spec.measure);
     super::fsx::write_json(&out.join(RESULT_FILE), &rec)
 }
