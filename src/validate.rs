@@ -177,23 +177,60 @@ pub fn rows_valid(program: &Program, batch: &BatchView<'_>, rows: std::ops::Rang
         return false;
     }
     let offsets = &batch.step_offsets()[rows.start..=rows.end];
-    let (first, last) = (offsets[0], offsets[offsets.len() - 1]);
-    // No row has more steps than all of them together: one subtraction
-    // settles a block of short rows (and every primitives-only batch).
-    if let Some(h) = program.horizon()
-        && last - first > h
-        && !offsets
-            .windows(2)
-            .fold(true, |ok, w| ok & (w[1] - w[0] <= h))
-    {
+    if !within_horizon(program, offsets) {
         return false;
     }
-    let steps = first as usize..last as usize;
+    let steps = offsets[0] as usize..offsets[offsets.len() - 1] as usize;
     program
         .signals()
         .iter()
         .zip(batch.signals())
         .all(|(s, col)| all_in(&col[steps.clone()], s.range.lo, s.range.hi))
+}
+
+/// True when no row of `offsets` (non-decreasing, at least one entry) has
+/// more steps than the program's horizon.
+fn within_horizon(program: &Program, offsets: &[u32]) -> bool {
+    let (first, last) = (offsets[0], offsets[offsets.len() - 1]);
+    // No row has more steps than all of them together: one subtraction
+    // settles a batch of short rows (and every primitives-only batch).
+    match program.horizon() {
+        Some(h) if last - first > h => offsets
+            .windows(2)
+            .fold(true, |ok, w| ok & (w[1] - w[0] <= h)),
+        _ => true,
+    }
+}
+
+/// True when [`validate`] would find no error in the values that the caller
+/// has not checked itself (the primitive columns `c` with `checked_prim(c)`
+/// and the signal columns with `checked_sig(c)`, which it has checked in
+/// full): the other columns, and the horizon. The batch's shape must have
+/// passed [`validate_shape`].
+pub(crate) fn valid_except(
+    program: &Program,
+    batch: &BatchView<'_>,
+    checked_prim: impl Fn(usize) -> bool,
+    checked_sig: impl Fn(usize) -> bool,
+) -> bool {
+    let columns_ok = |decls: &mut dyn Iterator<Item = crate::program::ValueRange>,
+                      cols: &[&[f64]],
+                      checked: &dyn Fn(usize) -> bool| {
+        decls
+            .zip(cols)
+            .enumerate()
+            .all(|(c, (r, col))| checked(c) || all_in(col, r.lo, r.hi))
+    };
+    columns_ok(
+        &mut program.primitives().iter().map(|p| p.range),
+        batch.primitives(),
+        &checked_prim,
+    ) && within_horizon(program, batch.step_offsets())
+        && columns_ok(
+            &mut program.signals().iter().map(|s| s.range),
+            batch.signals(),
+            &checked_sig,
+        )
 }
 
 /// Checks column counts and the output length only (the unchecked fast paths

@@ -32,11 +32,11 @@ use cranelift_codegen::ir::{
     self, AbiParam, BlockArg, Endianness, FuncRef, InstBuilder, MemFlagsData, Signature, Type,
     Value, types,
 };
-use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
+use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext, Variable};
 use cranelift_module::{Linkage, Module, ModuleError};
 
 use super::{JitError, JitOptions};
-use crate::program::{BinOp, CmpOp, Func1, Op, Program, Reducer, Window};
+use crate::program::{BinOp, CmpOp, Func1, Op, Program, Reducer, ValueRange, Window};
 
 /// Vectors per iteration of the SIMD loop. Unrolling to 2 measured no gain
 /// (the loop is bound by loads: 4 loads + 1 store per trajectory of the paper
@@ -47,15 +47,154 @@ pub(crate) const UNROLL: usize = 1;
 /// the 16 vector registers of x86-64.
 const MAX_FUSED: usize = 12;
 
-/// The signature of every scorer.
-pub(crate) fn signature(module: &dyn Module) -> Signature {
+/// The signature of every scorer; a validating one ([`build`] with a
+/// [`CheckPlan`]) also returns a `u64`, 0 when every value it checked is valid.
+pub(crate) fn signature(module: &dyn Module, checked: bool) -> Signature {
     let ptr = module.target_config().pointer_type();
     let mut sig = module.make_signature();
     for _ in 0..4 {
         sig.params.push(AbiParam::new(ptr));
     }
     sig.params.push(AbiParam::new(types::I64));
+    if checked {
+        sig.returns.push(AbiParam::new(types::I64));
+    }
     sig
+}
+
+/// How the validating loop checks that a value `v` lies in a finite range
+/// `[lo, hi]` with two subtractions and no compare: `d = v - lo` and
+/// `e = hi - v` are both `>= +0` (sign bit clear) exactly when `v` is in
+/// range, and on NaN they are NaN, whose exponent is all ones. Scaled by a
+/// power of two so that every in-range `d` and `e` is below 2 (bit 62, the
+/// top exponent bit, clear), the OR of their bit patterns over a whole batch
+/// has bits 63 and 62 clear only when every value was in range and none was
+/// NaN (infinities are out of a finite range). A set bit may also be a false
+/// alarm (`v = -0.0` when `lo` is `0.0`); the caller then runs the exact
+/// [`crate::validate::validate`], so the answer is always its answer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct RangeCheck {
+    lo: f64,
+    hi: f64,
+    /// `2^-k`, when `hi - lo >= 2`.
+    scale: Option<f64>,
+}
+
+/// Bits 63 (sign) and 62 (top exponent bit) of [`RangeCheck`]'s OR.
+const BAD_BITS: i64 = 0xC000_0000_0000_0000u64 as i64;
+
+impl RangeCheck {
+    /// For a range with `lo >= 0`, whose values are exactly the bit patterns
+    /// `lo_bits..=hi_bits` read as unsigned integers (`-0.0` aside, a false
+    /// alarm): `(k, t)` such that `v` is in range exactly when
+    /// `bits(v) + k <= t` as signed 64-bit integers (wrapping add). That is
+    /// `bits(v) - lo_bits <= hi_bits - lo_bits` unsigned, with both sides'
+    /// top bit flipped, which turns it into the signed compare SSE4.2 has.
+    fn integer(&self) -> Option<(i64, i64)> {
+        // `lo` is finite (see `new`), never NaN.
+        if self.lo < 0.0 {
+            return None;
+        }
+        // `+ 0.0` turns a `-0.0` bound into `0.0`, which admits the same values.
+        let lo = (self.lo + 0.0).to_bits();
+        let width = (self.hi + 0.0).to_bits() - lo;
+        let flip = 1u64 << 63;
+        Some((flip.wrapping_sub(lo) as i64, (width ^ flip) as i64))
+    }
+
+    /// The check of `range`, or `None` when a bound is not finite (the
+    /// caller validates such a column itself).
+    pub(crate) fn new(range: ValueRange) -> Option<RangeCheck> {
+        let (lo, hi) = (range.lo, range.hi);
+        let width = hi - lo;
+        if !(lo.is_finite() && hi.is_finite() && width.is_finite() && lo <= hi) {
+            return None;
+        }
+        let mut scale = 1.0f64;
+        // Powers of two down to 2^-1024 (subnormal) reach any finite width.
+        while width * scale >= 2.0 {
+            scale *= 0.5;
+        }
+        Some(RangeCheck {
+            lo,
+            hi,
+            scale: (scale != 1.0).then_some(scale),
+        })
+    }
+}
+
+/// What the validating variant checks inside its loops; the caller checks
+/// the rest (the horizon, and every column marked `None` here).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct CheckPlan {
+    /// Per primitive column: the check applied to every value the loop loads
+    /// (every row's, since every primitive node is computed for every row).
+    prims: Vec<Option<RangeCheck>>,
+    /// Per signal column: the check and the windows whose fold loops check
+    /// every one of their steps (together: every step of every row).
+    sigs: Vec<Option<(RangeCheck, Vec<Window>)>>,
+}
+
+impl CheckPlan {
+    /// The plan for `program`: a primitive is checked where the formula
+    /// loads it; a signal in fold loops whose windows cover every step (`all`,
+    /// or `early`, `mid` and `late`), loading it there for the check alone
+    /// where the formula does not.
+    pub(crate) fn new(program: &Program) -> CheckPlan {
+        let (prims_read, _) = program.columns_read();
+        let prims = program
+            .primitives()
+            .iter()
+            .zip(prims_read)
+            .map(|(p, read)| RangeCheck::new(p.range).filter(|_| read))
+            .collect();
+        // Windows that have a fold loop, and per signal those it folds over.
+        let mut loops: Vec<Window> = Vec::new();
+        let mut folded = vec![Vec::new(); program.signals().len()];
+        for n in program.nodes() {
+            if let Op::Reduce { op, signal, window } = n.op
+                && is_fold(op)
+            {
+                if !loops.contains(&window) {
+                    loops.push(window);
+                }
+                folded[signal as usize].push(window);
+            }
+        }
+        let thirds = [Window::Early, Window::Mid, Window::Late];
+        let sigs = program
+            .signals()
+            .iter()
+            .zip(folded)
+            .map(|(s, folded)| {
+                let check = RangeCheck::new(s.range)?;
+                let windows = if folded.contains(&Window::All) {
+                    vec![Window::All]
+                } else if thirds
+                    .iter()
+                    .all(|w| folded.contains(w) || loops.contains(w))
+                {
+                    thirds.to_vec()
+                } else if loops.contains(&Window::All) {
+                    vec![Window::All]
+                } else {
+                    return None;
+                };
+                Some((check, windows))
+            })
+            .collect();
+        CheckPlan { prims, sigs }
+    }
+
+    /// True when the loop checks every value of primitive column `c`.
+    pub(crate) fn checks_primitive(&self, c: usize) -> bool {
+        self.prims[c].is_some()
+    }
+
+    /// True when the loops check every step of signal column `c`.
+    pub(crate) fn checks_signal(&self, c: usize) -> bool {
+        self.sigs[c].is_some()
+    }
 }
 
 /// True when the formula is straight-line arithmetic that the `f64x2` loop
@@ -133,17 +272,45 @@ struct Gen<'a, 'b> {
     imports: HashMap<&'static str, FuncRef>,
     /// Fold reductions per loop: [`MAX_FUSED`], or 1 when not fusing.
     per_loop: usize,
+    /// The validating variant's state.
+    check: Option<CheckGen>,
+}
+
+/// The type of a check constant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Kind {
+    F64,
+    F64X2,
+    I64X2,
+}
+
+/// The validating variant's plan and accumulators.
+struct CheckGen {
+    plan: CheckPlan,
+    /// The OR of every check of the scalar loop (`f64`) and of the vector
+    /// loop (`f64x2`, when there is one).
+    scalar_acc: Variable,
+    vector_acc: Option<Variable>,
+    /// Batch-invariant constants of the checks, by bit pattern and kind,
+    /// made in the entry block.
+    consts: HashMap<(u64, Kind), Value>,
+    /// Checks of the trajectory being emitted, not yet in an accumulator.
+    pending: Vec<Value>,
 }
 
 /// Builds the scorer's body into `func` (whose signature must be
 /// [`signature`]). `options.simd` asks for the vector loop, used only when the
 /// program is [`vectorizable`]; `options.fuse` for fused reduction loops.
+/// With `check`, the function also checks the values `check` names as it
+/// loads them, computing the same scores (the checks only read the values),
+/// and returns 0 when all were valid (see [`RangeCheck`]).
 pub(crate) fn build(
     module: &mut dyn Module,
     func: &mut ir::Function,
     fctx: &mut FunctionBuilderContext,
     program: &Program,
     options: JitOptions,
+    check: Option<&CheckPlan>,
 ) -> Result<(), JitError> {
     let cg = |e: ModuleError| JitError::Codegen(e.to_string());
     let ptr = module.target_config().pointer_type();
@@ -195,6 +362,13 @@ pub(crate) fn build(
             _ => {}
         }
     }
+    // The validating variant may load a signal that no reduction reads.
+    for (c, plan) in check.map_or(&[][..], |p| &p.sigs[..]).iter().enumerate() {
+        if plan.is_some() && sig_base[c].is_none() {
+            let off = (c * ptr.bytes() as usize) as i32;
+            sig_base[c] = Some(b.ins().load(ptr, MemFlagsData::trusted(), sigs, off));
+        }
+    }
     let mut g = Gen {
         b,
         program,
@@ -204,11 +378,15 @@ pub(crate) fn build(
         offsets,
         imports,
         per_loop: if options.fuse { MAX_FUSED } else { 1 },
+        check: None,
     };
 
     // Batch-invariant nodes, computed in the entry block.
     let invariant = invariant_nodes(program);
     let simd = options.simd && vectorizable(program) && cfg!(target_endian = "little");
+    if let Some(plan) = check {
+        g.start_checks(plan, simd);
+    }
     let inv_scalar = g.invariants(&invariant, Lanes::One);
     let inv_vector = if simd {
         Some(g.invariants(&invariant, Lanes::Two))
@@ -244,6 +422,7 @@ pub(crate) fn build(
             let mut traj = Traj::new(iu);
             let r = g.trajectory(inv_vector.clone(), Lanes::Two, &mut traj);
             g.store(out, &mut traj, r, Lanes::Two);
+            g.flush_checks(Lanes::Two);
         }
         let next = g.b.ins().iadd_imm_s(i, step);
         let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, nv);
@@ -266,12 +445,16 @@ pub(crate) fn build(
     let mut traj = Traj::new(i);
     let r = g.scalar_trajectory(&inv_scalar, &mut traj);
     g.store(out, &mut traj, r, Lanes::One);
+    g.flush_checks(Lanes::One);
     let next = g.b.ins().iadd_imm_s(i, 1);
     let more = g.b.ins().icmp(IntCC::UnsignedLessThan, next, n);
     g.b.ins().brif(more, scalar, &[next.into()], exit, &[]);
 
     g.b.switch_to_block(exit);
-    g.b.ins().return_(&[]);
+    match g.check_result() {
+        Some(bad) => g.b.ins().return_(&[bad]),
+        None => g.b.ins().return_(&[]),
+    };
     g.b.seal_all_blocks();
     let cfg = module.target_config();
     g.b.finalize(cfg);
@@ -293,6 +476,160 @@ fn invariant_nodes(program: &Program) -> Vec<bool> {
 }
 
 impl Gen<'_, '_> {
+    /// Sets up the validating variant (in the entry block): the zeroed
+    /// accumulators and every check's constants.
+    fn start_checks(&mut self, plan: &CheckPlan, simd: bool) {
+        let scalar_acc = self.b.declare_var(types::F64);
+        let zero = self.b.ins().f64const(0.0);
+        self.b.def_var(scalar_acc, zero);
+        let vector_acc = simd.then(|| {
+            let v = self.b.declare_var(types::F64X2);
+            let zero = self.b.ins().splat(types::F64X2, zero);
+            self.b.def_var(v, zero);
+            v
+        });
+        let mut consts = HashMap::new();
+        let mut wanted = Vec::new();
+        for rc in plan.prims.iter().flatten() {
+            for x in [Some(rc.lo), Some(rc.hi), rc.scale].into_iter().flatten() {
+                wanted.push((x.to_bits(), Kind::F64));
+                if simd && rc.integer().is_none() {
+                    wanted.push((x.to_bits(), Kind::F64X2));
+                }
+            }
+            if let Some((k, t)) = rc.integer().filter(|_| simd) {
+                wanted.push((k as u64, Kind::I64X2));
+                wanted.push((t as u64, Kind::I64X2));
+            }
+        }
+        for (rc, _) in plan.sigs.iter().flatten() {
+            for x in [Some(rc.lo), Some(rc.hi), rc.scale].into_iter().flatten() {
+                wanted.push((x.to_bits(), Kind::F64));
+            }
+        }
+        for key @ (bits, kind) in wanted {
+            if consts.contains_key(&key) {
+                continue;
+            }
+            let c = match kind {
+                Kind::F64 => self.b.ins().f64const(f64::from_bits(bits)),
+                Kind::F64X2 => {
+                    let c = self.b.ins().f64const(f64::from_bits(bits));
+                    self.b.ins().splat(types::F64X2, c)
+                }
+                Kind::I64X2 => {
+                    let c = self.b.ins().iconst(types::I64, bits as i64);
+                    self.b.ins().splat(types::I64X2, c)
+                }
+            };
+            consts.insert(key, c);
+        }
+        self.check = Some(CheckGen {
+            plan: plan.clone(),
+            scalar_acc,
+            vector_acc,
+            consts,
+            pending: Vec::new(),
+        });
+    }
+
+    /// The [`RangeCheck`] of the loaded value `v`: `(v - lo) | (hi - v)`,
+    /// scaled, or in vectors for a range with `lo >= 0` the integer compare
+    /// of [`RangeCheck::integer`]; an in-range value leaves bits 63 and 62
+    /// clear.
+    fn range_check(&mut self, v: Value, rc: RangeCheck, lanes: Lanes) -> Value {
+        let kind = match lanes {
+            Lanes::One => Kind::F64,
+            Lanes::Two => Kind::F64X2,
+        };
+        let consts = &self.check.as_ref().expect("checking").consts;
+        let konst = |x: f64| consts[&(x.to_bits(), kind)];
+        if let (Lanes::Two, Some((k, t))) = (lanes, rc.integer()) {
+            let (k, t) = (
+                consts[&(k as u64, Kind::I64X2)],
+                consts[&(t as u64, Kind::I64X2)],
+            );
+            let little = MemFlagsData::new().with_endianness(Endianness::Little);
+            let u = self.b.ins().bitcast(types::I64X2, little, v);
+            let y = self.b.ins().iadd(u, k);
+            let bad = self.b.ins().icmp(IntCC::SignedGreaterThan, y, t);
+            return self.b.ins().bitcast(types::F64X2, little, bad);
+        }
+        let (hi, lo, scale) = (konst(rc.hi), konst(rc.lo), rc.scale.map(konst));
+        // `v - 0.0` is `v` bit for bit (`-0.0 - 0.0` is `-0.0`).
+        let mut d = if rc.lo == 0.0 && rc.lo.is_sign_positive() {
+            v
+        } else {
+            self.b.ins().fsub(v, lo)
+        };
+        let mut e = self.b.ins().fsub(hi, v);
+        if let Some(k) = scale {
+            d = self.b.ins().fmul(d, k);
+            e = self.b.ins().fmul(e, k);
+        }
+        self.b.ins().bor(d, e)
+    }
+
+    /// The OR of `vals` as a balanced tree (a short dependency chain).
+    fn or_tree(&mut self, mut vals: Vec<Value>) -> Option<Value> {
+        while vals.len() > 1 {
+            let next = vals
+                .chunks(2)
+                .map(|p| match *p {
+                    [a, b] => self.b.ins().bor(a, b),
+                    [a] => a,
+                    _ => unreachable!("chunks of two"),
+                })
+                .collect();
+            vals = next;
+        }
+        vals.pop()
+    }
+
+    /// ORs `checks` into the accumulator of `lanes`.
+    fn accumulate(&mut self, checks: Vec<Value>, lanes: Lanes) {
+        let Some(t) = self.or_tree(checks) else {
+            return;
+        };
+        let c = self.check.as_ref().expect("checking");
+        let var = match lanes {
+            Lanes::One => c.scalar_acc,
+            Lanes::Two => c.vector_acc.expect("a vector loop"),
+        };
+        let acc = self.b.use_var(var);
+        let acc = self.b.ins().bor(acc, t);
+        self.b.def_var(var, acc);
+    }
+
+    /// Accumulates the checks of the trajectory just emitted.
+    fn flush_checks(&mut self, lanes: Lanes) {
+        if let Some(c) = self.check.as_mut() {
+            let pending = std::mem::take(&mut c.pending);
+            self.accumulate(pending, lanes);
+        }
+    }
+
+    /// At the exit: bits 63 and 62 of the OR of both accumulators, as `i64`.
+    fn check_result(&mut self) -> Option<Value> {
+        let c = self.check.as_ref()?;
+        let (scalar, vector) = (c.scalar_acc, c.vector_acc);
+        let s = self.b.use_var(scalar);
+        let mut bits = self.b.ins().bitcast(types::I64, MemFlagsData::new(), s);
+        if let Some(v) = vector {
+            let v = self.b.use_var(v);
+            let v = self.b.ins().bitcast(
+                types::I64X2,
+                MemFlagsData::new().with_endianness(Endianness::Little),
+                v,
+            );
+            for lane in 0..2 {
+                let x = self.b.ins().extractlane(v, lane);
+                bits = self.b.ins().bor(bits, x);
+            }
+        }
+        Some(self.b.ins().band_imm_s(bits, BAD_BITS))
+    }
+
     fn invariants(&mut self, invariant: &[bool], lanes: Lanes) -> Vec<Option<Val>> {
         let mut vals = vec![None; invariant.len()];
         for (i, &is_inv) in invariant.iter().enumerate() {
@@ -329,9 +666,10 @@ impl Gen<'_, '_> {
             if let Op::Reduce { op, signal, window } = node.op {
                 if is_fold(op) {
                     let fold = Fold {
-                        node: k,
+                        node: Some(k),
                         op,
                         signal,
+                        check: None,
                     };
                     match classes.iter_mut().find(|(w, _)| *w == window) {
                         Some((_, folds)) => folds.push(fold),
@@ -342,15 +680,43 @@ impl Gen<'_, '_> {
                 }
             }
         }
-        for (window, folds) in classes {
+        for (window, mut folds) in classes {
+            self.plan_fold_checks(window, &mut folds);
             for chunk in folds.chunks(self.per_loop) {
                 let results = self.fused_folds(window, chunk, traj);
-                for (fold, r) in chunk.iter().zip(results) {
-                    vals[fold.node] = Some(Val::Num(r));
+                let nodes = chunk.iter().filter_map(|f| f.node);
+                for (node, r) in nodes.zip(results) {
+                    vals[node] = Some(Val::Num(r));
                 }
             }
         }
         self.trajectory(vals, Lanes::One, traj)
+    }
+
+    /// In the validating variant: marks the first fold of each signal that
+    /// the plan checks over `window` to check its steps, and adds a
+    /// check-only member for such a signal that no fold of the window reads.
+    fn plan_fold_checks(&mut self, window: Window, folds: &mut Vec<Fold>) {
+        let Some(c) = self.check.as_ref() else {
+            return;
+        };
+        for (signal, plan) in c.plan.sigs.iter().enumerate() {
+            let Some((rc, windows)) = plan else {
+                continue;
+            };
+            if !windows.contains(&window) {
+                continue;
+            }
+            match folds.iter_mut().find(|f| f.signal as usize == signal) {
+                Some(f) => f.check = Some(*rc),
+                None => folds.push(Fold {
+                    node: None,
+                    op: Reducer::Sum,
+                    signal: signal as u32,
+                    check: Some(*rc),
+                }),
+            }
+        }
     }
 
     fn store(&mut self, out: Value, traj: &mut Traj, v: Value, lanes: Lanes) {
@@ -462,6 +828,10 @@ impl Gen<'_, '_> {
                             .load(types::F64X2, MemFlagsData::new().with_notrap(), addr, 0)
                     }
                 };
+                if let Some(rc) = self.check.as_ref().and_then(|k| k.plan.prims[c as usize]) {
+                    let t = self.range_check(v, rc, lanes);
+                    self.check.as_mut().expect("checking").pending.push(t);
+                }
                 Val::Num(v)
             }
             Op::Reduce { .. } => {
@@ -698,16 +1068,18 @@ impl Gen<'_, '_> {
         let (ws, we) = self.window(window, traj);
         let lo = self.b.ins().iadd(start, ws);
         let count = self.b.ins().isub(we, ws);
-        let ops: Vec<(Reducer, Value)> = folds
+        let members: Vec<Member> = folds
             .iter()
-            .map(|f| {
-                let base = self.sig_base[f.signal as usize].expect("base loaded in entry");
-                (f.op, base)
+            .map(|f| Member {
+                base: self.sig_base[f.signal as usize].expect("base loaded in entry"),
+                op: f.node.map(|_| f.op),
+                check: f.check,
             })
             .collect();
+        let ops: Vec<Reducer> = members.iter().filter_map(|m| m.op).collect();
         let identities: Vec<Value> = ops
             .iter()
-            .map(|&(op, _)| {
+            .map(|&op| {
                 let id = match op {
                     Reducer::Min => f64::INFINITY,
                     Reducer::Max => f64::NEG_INFINITY,
@@ -717,13 +1089,13 @@ impl Gen<'_, '_> {
             })
             .collect();
         let zero = self.b.ins().iconst(types::I64, 0);
-        let accs = self.fold_loop(lo, zero, count, &ops, identities);
+        let accs = self.fold_loop(lo, zero, count, &members, identities);
         let fzero = self.b.ins().f64const(0.0);
         let nonempty = self.b.ins().icmp(IntCC::UnsignedLessThan, zero, count);
         let mut count_f = None;
         ops.iter()
             .zip(accs)
-            .map(|(&(op, _), acc)| {
+            .map(|(&op, acc)| {
                 let v = if op == Reducer::Mean {
                     let c = *count_f
                         .get_or_insert_with(|| self.b.ins().fcvt_from_uint(types::F64, count));
@@ -737,13 +1109,14 @@ impl Gen<'_, '_> {
     }
 
     /// Emits `for j in from..to { acc[f] ⊕= signal_f[lo + j] }` for every
-    /// fold `f` and returns the accumulators after the loop.
+    /// member `f` that folds (checking the loaded value of every member that
+    /// checks) and returns the accumulators after the loop.
     fn fold_loop(
         &mut self,
         lo: Value,
         from: Value,
         to: Value,
-        ops: &[(Reducer, Value)],
+        members: &[Member],
         accs: Vec<Value>,
     ) -> Vec<Value> {
         let body = self.b.create_block();
@@ -771,18 +1144,25 @@ impl Gen<'_, '_> {
         let params = self.b.block_params(body).to_vec();
         let (j, accs) = (params[0], &params[1..]);
         let k = self.b.ins().iadd(lo, j);
-        let accs: Vec<Value> = ops
-            .iter()
-            .zip(accs)
-            .map(|(&(op, base), &acc)| {
-                let x = self.load_step(base, k);
-                match op {
+        let mut accs = accs.iter();
+        let mut new_accs = Vec::new();
+        let mut checks = Vec::new();
+        for m in members {
+            let x = self.load_step(m.base, k);
+            if let Some(rc) = m.check {
+                checks.push(self.range_check(x, rc, Lanes::One));
+            }
+            if let Some(op) = m.op {
+                let acc = *accs.next().expect("one accumulator per fold");
+                new_accs.push(match op {
                     Reducer::Min => self.b.ins().fmin(acc, x),
                     Reducer::Max => self.b.ins().fmax(acc, x),
                     _ => self.b.ins().fadd(acc, x),
-                }
-            })
-            .collect();
+                });
+            }
+        }
+        self.accumulate(checks, Lanes::One);
+        let accs = new_accs;
         let next = self.b.ins().iadd_imm_s(j, 1);
         step_or_done(self, next, &accs);
 
@@ -791,11 +1171,21 @@ impl Gen<'_, '_> {
     }
 }
 
-/// A fold reduction of the program: its node, operation and signal.
+/// A fold reduction of the program: its node, operation and signal; with
+/// no node, a load of the signal only for `check`.
 struct Fold {
-    node: usize,
+    node: Option<usize>,
     op: Reducer,
     signal: u32,
+    /// The check of every step the loop loads, in the validating variant.
+    check: Option<RangeCheck>,
+}
+
+/// One load of a fold loop: its column, what it folds into, how it is checked.
+struct Member {
+    base: Value,
+    op: Option<Reducer>,
+    check: Option<RangeCheck>,
 }
 
 /// The trajectory being emitted.

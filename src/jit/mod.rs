@@ -46,7 +46,7 @@ use thiserror::Error;
 use crate::batch::BatchView;
 use crate::program::Program;
 use crate::validate::{
-    ScoreError, blocks, rows_valid, validate, validate_shape, validate_shape_len,
+    ScoreError, blocks, rows_valid, valid_except, validate, validate_shape, validate_shape_len,
 };
 
 pub use libm::{derl_exp, derl_log, derl_pow, derl_sigmoid, derl_tanh};
@@ -117,6 +117,11 @@ impl Optimize {
 pub type ScoreFn =
     unsafe extern "C" fn(*const *const f64, *const *const f64, *const u32, *mut f64, u64);
 
+/// The validating variant's entry point: [`ScoreFn`]'s arguments and
+/// results, and it returns 0 when every value its plan checks is valid.
+type CheckedFn =
+    unsafe extern "C" fn(*const *const f64, *const *const f64, *const u32, *mut f64, u64) -> u64;
+
 /// A compiled scorer: a cheap, thread-safe handle (clone it freely) to native
 /// code that scores batches for one program.
 #[derive(Clone)]
@@ -132,19 +137,37 @@ struct Inner {
     /// Whether it runs the `f64x2` loop (`options.simd` and vectorizable).
     simd: bool,
     code_size: usize,
-    /// Owns the code `func` points into. A `Mutex` only so that `Inner` is
-    /// `Sync` (`JITModule` is `Send` but not `Sync`); it is touched only in
-    /// `drop`.
-    module: Mutex<Option<JITModule>>,
+    /// Owns the code `func` points into (held for its `drop`).
+    _module: OwnedCode,
+    /// The validating variant, compiled on the first [`Scorer::score`]
+    /// (`None` if Cranelift refused it: `score` then validates block by
+    /// block).
+    checked: OnceLock<Option<Checked>>,
 }
 
-impl Drop for Inner {
+/// The validating variant of a scorer's function: it scores exactly as
+/// [`Inner::func`] does and checks, as it loads them, the values its plan
+/// names.
+struct Checked {
+    func: CheckedFn,
+    plan: codegen::CheckPlan,
+    /// Owns the code `func` points into (held for its `drop`).
+    _module: OwnedCode,
+}
+
+/// A module whose code is unmapped on drop. Its owner (an [`Inner`] or a
+/// [`Checked`]) holds the only pointer into that code, and is dropped only
+/// when no [`Scorer`] handle is left, so no call into the code is running or
+/// can start. A `Mutex` only so that its owner is `Sync` (`JITModule` is
+/// `Send` but not `Sync`); it is touched only in `drop`.
+struct OwnedCode(Mutex<Option<JITModule>>);
+
+impl Drop for OwnedCode {
     fn drop(&mut self) {
-        let module = self.module.get_mut().unwrap_or_else(|e| e.into_inner());
+        let module = self.0.get_mut().unwrap_or_else(|e| e.into_inner());
         if let Some(m) = module.take() {
-            // SAFETY: `func` is the only pointer into this module's memory and
-            // it lives in `self`; `drop` runs only when no `Scorer` handle is
-            // left, so no call through `func` is running or can start.
+            // SAFETY: see the type's documentation: nothing can call into
+            // this module's memory any more.
             unsafe { m.free_memory() };
         }
     }
@@ -263,14 +286,15 @@ impl Scorer {
     /// exactly as the interpreter does (shape, finiteness, declared ranges,
     /// horizon), so the checker's guarantees hold for every result.
     ///
-    /// Scoring and validation alternate by blocks of rows
-    /// ([`crate::validate::blocks`], tens of KiB each): the native code
-    /// scores a block, reading its values from memory while it computes,
-    /// exactly as [`Scorer::score_unvalidated`] does, and the block is then
-    /// validated while those values are still in cache, so a batch is read
-    /// from memory once. (Scoring a value before validating it is safe:
-    /// memory safety depends only on the shape, checked first.) When a block
-    /// fails, the error is the one [`validate`] reports for the whole batch
+    /// Validation is fused into the scoring loop: a second native function,
+    /// compiled on the first call, computes exactly what
+    /// [`Scorer::score_unvalidated`] computes and checks every value as it
+    /// loads it (two or three vector operations per value, see
+    /// docs/performance.md), so a batch is read once; what the loop does not load (a column the formula does
+    /// not read, the steps of a signal outside its windows, the horizon) is
+    /// checked beside it. (Scoring a value before validating it is safe:
+    /// memory safety depends only on the shape, checked first.) When a value
+    /// is bad, the error is the one [`validate`] reports for the whole batch
     /// (the first bad value in its order: primitives column by column, then
     /// the horizon, then signals), and every slot of `out` is NaN, so no
     /// result of a batch that failed can be taken for a score.
@@ -305,6 +329,77 @@ impl Scorer {
     ) -> Result<&'o mut [f64], ScoreError> {
         let program = &self.inner.program;
         validate_shape_len(program, batch, out.len())?;
+        let Some(checked) = self.checked() else {
+            return self.score_blocks(batch, out);
+        };
+        let bad = with_ptrs(batch.primitives(), |prims| {
+            with_ptrs(batch.signals(), |sigs| {
+                // SAFETY: as in `run` (the validating function reads and
+                // writes exactly what the scoring one does); `out` has `len`
+                // slots, exclusively ours, and writing one needs no
+                // initialised value there.
+                unsafe {
+                    (checked.func)(
+                        prims,
+                        sigs,
+                        batch.step_offsets().as_ptr(),
+                        out.as_mut_ptr().cast::<f64>(),
+                        batch.len() as u64,
+                    )
+                }
+            })
+        });
+        // SAFETY: the function wrote every one of the `len` slots.
+        let out = unsafe { &mut *(out as *mut [MaybeUninit<f64>] as *mut [f64]) };
+        let plan = &checked.plan;
+        let ok = bad == 0
+            && valid_except(
+                program,
+                batch,
+                |c| plan.checks_primitive(c),
+                |c| plan.checks_signal(c),
+            );
+        // A "no" may be a false alarm (see `codegen::RangeCheck`): the exact
+        // validation decides, and its error is the one to report.
+        if !ok && let Err(e) = validate(program, batch, out) {
+            out.fill(f64::NAN);
+            return Err(e);
+        }
+        Ok(out)
+    }
+
+    /// The validating variant, compiled on first use.
+    fn checked(&self) -> Option<&Checked> {
+        self.inner
+            .checked
+            .get_or_init(|| {
+                let (program, options) = (&self.inner.program, self.inner.options);
+                let plan = codegen::CheckPlan::new(program);
+                let (module, ptr, _) = compile_function(program, options, Some(&plan)).ok()?;
+                // SAFETY: `ptr` is the finalized code of a function defined
+                // with `codegen::signature(.., true)`, which is `CheckedFn` in
+                // the host's C calling convention; it stays valid while
+                // `module` lives, which `Checked` owns.
+                let func = unsafe { std::mem::transmute::<*const u8, CheckedFn>(ptr) };
+                Some(Checked {
+                    func,
+                    plan,
+                    _module: OwnedCode(Mutex::new(Some(module))),
+                })
+            })
+            .as_ref()
+    }
+
+    /// [`Scorer::score_into`] when the validating variant is unavailable:
+    /// scoring and validation alternate by blocks of rows
+    /// ([`crate::validate::blocks`], tens of KiB each), so a block is
+    /// validated while its values are still in cache.
+    fn score_blocks<'o>(
+        &self,
+        batch: &BatchView<'_>,
+        out: &'o mut [MaybeUninit<f64>],
+    ) -> Result<&'o mut [f64], ScoreError> {
+        let program = &self.inner.program;
         let mut prims = ColumnPtrs::new(batch.primitives());
         let ok = with_ptrs(batch.signals(), |sigs| {
             blocks(program, batch).all(|rows| {
@@ -423,13 +518,13 @@ pub fn clif(program: &Program) -> Result<String, JitError> {
 /// The CLIF a program compiles to with `options`.
 pub fn clif_with(program: &Program, options: JitOptions) -> Result<String, JitError> {
     let mut module = new_module(options.optimize.applies_to(program))?;
-    let sig = codegen::signature(&module);
+    let sig = codegen::signature(&module, false);
     let mut func = cranelift_codegen::ir::Function::with_name_signature(
         cranelift_codegen::ir::UserFuncName::testcase(ENTRY),
         sig,
     );
     let mut fctx = FunctionBuilderContext::new();
-    codegen::build(&mut module, &mut func, &mut fctx, program, options)?;
+    codegen::build(&mut module, &mut func, &mut fctx, program, options, None)?;
     let mut text = String::new();
     for (i, name) in imported_names(program).iter().enumerate() {
         text.push_str(&format!("; fn{i} = {name}\n"));
@@ -451,10 +546,35 @@ fn imported_names(program: &Program) -> Vec<&'static str> {
 }
 
 fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitError> {
-    let simd = options.simd;
+    let (module, ptr, code_size) = compile_function(program, options, None)?;
+    // SAFETY: `ptr` is the finalized (executable) code of a function defined
+    // with `codegen::signature(.., false)`, which is `ScoreFn` in the host's C
+    // calling convention; it stays valid until `module.free_memory`, which
+    // only `OwnedCode::drop` calls.
+    let func = unsafe { std::mem::transmute::<*const u8, ScoreFn>(ptr) };
+    Ok(Scorer {
+        inner: Arc::new(Inner {
+            func,
+            program: program.clone(),
+            options,
+            simd: options.simd && codegen::vectorizable(program),
+            code_size,
+            _module: OwnedCode(Mutex::new(Some(module))),
+            checked: OnceLock::new(),
+        }),
+    })
+}
+
+/// Compiles the scorer's function (the validating variant with `check`)
+/// into a module of its own: the module, the function's code and its size.
+fn compile_function(
+    program: &Program,
+    options: JitOptions,
+    check: Option<&codegen::CheckPlan>,
+) -> Result<(JITModule, *const u8, usize), JitError> {
     let cg = |e: cranelift_module::ModuleError| JitError::Codegen(e.to_string());
     let mut module = new_module(options.optimize.applies_to(program))?;
-    let sig = codegen::signature(&module);
+    let sig = codegen::signature(&module, check.is_some());
     let id = module
         .declare_function(ENTRY, Linkage::Local, &sig)
         .map_err(cg)?;
@@ -463,11 +583,13 @@ fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitEr
         let (ctx, fctx) = &mut *c;
         ctx.clear();
         ctx.func.signature = sig;
-        let r = codegen::build(&mut module, &mut ctx.func, fctx, program, options).and_then(|()| {
-            module
-                .define_function(id, ctx)
-                .map_err(|e| JitError::Codegen(e.to_string()))
-        });
+        let r = codegen::build(&mut module, &mut ctx.func, fctx, program, options, check).and_then(
+            |()| {
+                module
+                    .define_function(id, ctx)
+                    .map_err(|e| JitError::Codegen(e.to_string()))
+            },
+        );
         let size = ctx
             .compiled_code()
             .map_or(0, |code| code.code_info().total_size as usize);
@@ -477,21 +599,7 @@ fn compile_inner(program: &Program, options: JitOptions) -> Result<Scorer, JitEr
     })?;
     module.finalize_definitions().map_err(cg)?;
     let ptr = module.get_finalized_function(id);
-    // SAFETY: `ptr` is the finalized (executable) code of a function defined
-    // with `codegen::signature`, which is `ScoreFn` in the host's C calling
-    // convention; it stays valid until `module.free_memory`, which only
-    // `Inner::drop` calls.
-    let func = unsafe { std::mem::transmute::<*const u8, ScoreFn>(ptr) };
-    Ok(Scorer {
-        inner: Arc::new(Inner {
-            func,
-            program: program.clone(),
-            options,
-            simd: simd && codegen::vectorizable(program),
-            code_size,
-            module: Mutex::new(Some(module)),
-        }),
-    })
+    Ok((module, ptr, code_size))
 }
 
 /// Calls `f` with a pointer to an array of the columns' base pointers (on the
