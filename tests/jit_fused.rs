@@ -1,5 +1,6 @@
-//! `Scorer::score` with validation fused into the compiled loop against its
-//! definition, `validate` then `score_unvalidated`: on every batch, valid or
+//! `Scorer::score` with validation fused into the compiled loop
+//! (`score_fused`, which `score` uses for formulas without fold reductions)
+//! against its definition, `validate` then `score_unvalidated`: on every batch, valid or
 //! not, it returns the same scores bit for bit or the same error (kind,
 //! column, row and value), with every slot NaN after an error.
 //!
@@ -140,6 +141,22 @@ fn check_agrees(s: &Scorer, b: &BatchBuf, what: &str) -> Result<(), TestCaseErro
         }
         (w, g) => prop_assert!(false, "{}: definition {:?}, score {:?}", what, w, g),
     }
+    // The fused loop for every formula (`score` validates formulas with
+    // reductions block by block).
+    let mut fused = vec![0.5; b.len()];
+    let got = s.score_fused(&view, &mut fused).map_err(|e| e.to_string());
+    match (&want, got) {
+        (Ok(w), Ok(())) => prop_assert_eq!(w, &bits(&fused), "{}: fused", what),
+        (Err(w), Err(g)) => {
+            prop_assert_eq!(w, &g, "{}: fused", what);
+            prop_assert!(
+                fused.iter().all(|x| x.is_nan()),
+                "{}: a fused slot kept a value",
+                what
+            );
+        }
+        (w, g) => prop_assert!(false, "{}: definition {:?}, fused {:?}", what, w, g),
+    }
     let fresh = s
         .score_to_vec(&view)
         .map(|v| bits(&v))
@@ -206,7 +223,7 @@ fn every_formula_agrees_on_valid_and_on_one_bad_value_anywhere() {
                 bad.primitives[c][t] = f64::NAN;
                 check_agrees(&s, &bad, text).unwrap();
                 assert!(
-                    s.score(&bad.view().unwrap(), &mut vec![0.0; b.len()])
+                    s.score_fused(&bad.view().unwrap(), &mut vec![0.0; b.len()])
                         .is_err()
                 );
             }
@@ -216,7 +233,7 @@ fn every_formula_agrees_on_valid_and_on_one_bad_value_anywhere() {
                 let mut bad = b.clone();
                 bad.signals[c][k] = 1e12;
                 assert!(
-                    s.score(&bad.view().unwrap(), &mut vec![0.0; b.len()])
+                    s.score_fused(&bad.view().unwrap(), &mut vec![0.0; b.len()])
                         .is_err(),
                     "{text}: signal {c}, step {k}"
                 );

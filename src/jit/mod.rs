@@ -298,12 +298,28 @@ impl Scorer {
     /// (the first bad value in its order: primitives column by column, then
     /// the horizon, then signals), and every slot of `out` is NaN, so no
     /// result of a batch that failed can be taken for a score.
+    ///
+    /// Formulas with a `sum`, `mean`, `min` or `max` reduction are the
+    /// exception: their fold loops are bound by throughput once they check
+    /// too, and measured faster when scored and validated block by block
+    /// (each block of rows is validated right after it is scored, while its
+    /// values are in cache; docs/performance.md, issue 25, item 6).
     pub fn score(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), ScoreError> {
         // SAFETY: `[f64]` and `[MaybeUninit<f64>]` have the same layout, and
         // `score_into` writes only initialised `f64`s through the view, so
         // `out` stays initialised.
         let uninit = unsafe { &mut *(out as *mut [f64] as *mut [MaybeUninit<f64>]) };
-        self.score_into(batch, uninit).map(|_| ())
+        self.score_into(batch, uninit, false).map(|_| ())
+    }
+
+    /// [`Scorer::score`] through the fused validating loop for every
+    /// formula, reductions included: the same results and errors, for tests
+    /// and benchmarks that compare the two ways of validating.
+    #[doc(hidden)]
+    pub fn score_fused(&self, batch: &BatchView<'_>, out: &mut [f64]) -> Result<(), ScoreError> {
+        // SAFETY: as in `score`.
+        let uninit = unsafe { &mut *(out as *mut [f64] as *mut [MaybeUninit<f64>]) };
+        self.score_into(batch, uninit, true).map(|_| ())
     }
 
     /// [`Scorer::score`] into a new vector, which is not zeroed first (the
@@ -312,7 +328,7 @@ impl Scorer {
     /// validating them.
     pub fn score_to_vec(&self, batch: &BatchView<'_>) -> Result<Vec<f64>, ScoreError> {
         let mut v = Vec::with_capacity(batch.len());
-        self.score_into(batch, &mut v.spare_capacity_mut()[..batch.len()])?;
+        self.score_into(batch, &mut v.spare_capacity_mut()[..batch.len()], false)?;
         // SAFETY: `score_into` returned `Ok`, so it initialised every one of
         // the `len` slots, which the capacity holds.
         unsafe { v.set_len(batch.len()) };
@@ -321,15 +337,22 @@ impl Scorer {
 
     /// The body of [`Scorer::score`] on possibly uninitialised `out`: on
     /// `Ok` every slot holds its score; on a value error every slot is NaN;
-    /// on a shape error nothing was written.
+    /// on a shape error nothing was written. `fused`: through the fused loop
+    /// even for a formula with fold reductions.
     fn score_into<'o>(
         &self,
         batch: &BatchView<'_>,
         out: &'o mut [MaybeUninit<f64>],
+        fused: bool,
     ) -> Result<&'o mut [f64], ScoreError> {
         let program = &self.inner.program;
         validate_shape_len(program, batch, out.len())?;
-        let Some(checked) = self.checked() else {
+        let checked = if fused || !codegen::has_folds(program) {
+            self.checked()
+        } else {
+            None
+        };
+        let Some(checked) = checked else {
             return self.score_blocks(batch, out);
         };
         let bad = with_ptrs(batch.primitives(), |prims| {
@@ -390,8 +413,8 @@ impl Scorer {
             .as_ref()
     }
 
-    /// [`Scorer::score_into`] when the validating variant is unavailable:
-    /// scoring and validation alternate by blocks of rows
+    /// [`Scorer::score_into`] for formulas with fold reductions, and when
+    /// the validating variant is unavailable: scoring and validation alternate by blocks of rows
     /// ([`crate::validate::blocks`], tens of KiB each), so a block is
     /// validated while its values are still in cache.
     fn score_blocks<'o>(
