@@ -236,6 +236,49 @@ impl Hasher for KeyHasher {
 /// Maps keyed by value-numbering keys or node numbers.
 type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<KeyHasher>>;
 
+/// A node's value-numbering key (see [`key`]).
+type Key = (u8, [u32; 3], [u64; 2]);
+
+/// Value numbering's table: open addressing over one allocation, each slot
+/// the first node with a key (plus one; 0 is empty). Every node is looked
+/// up once and inserted at most once, so the table never grows past half
+/// full; a general hash map's growth and control bytes cost more than the
+/// lookups on the checker's few-dozen-node programs.
+struct Numbering {
+    slots: Vec<u32>,
+    /// Each distinct key, with the first node that has it.
+    keys: Vec<(Key, u32)>,
+}
+
+impl Numbering {
+    fn new(nodes: usize) -> Self {
+        Numbering {
+            slots: vec![0; (2 * nodes).next_power_of_two().max(2)],
+            keys: Vec::with_capacity(nodes),
+        }
+    }
+
+    /// The first node with key `k`; node `i` when none before it has.
+    fn number(&mut self, k: Key, i: u32) -> u32 {
+        let mut h = KeyHasher::default();
+        std::hash::Hash::hash(&k, &mut h);
+        let mask = self.slots.len() - 1;
+        // The top bits: a multiplicative hash mixes every input bit there.
+        let mut at = (h.finish() >> (64 - self.slots.len().trailing_zeros())) as usize;
+        loop {
+            match self.slots[at] {
+                0 => {
+                    self.keys.push((k, i));
+                    self.slots[at] = self.keys.len() as u32;
+                    return i;
+                }
+                s if self.keys[s as usize - 1].0 == k => return self.keys[s as usize - 1].1,
+                _ => at = (at + 1) & mask,
+            }
+        }
+    }
+}
+
 /// The operands of `op` that count as separate paths: `x * x`, `x - x` and
 /// `x / x` are exact and read their operand once.
 fn path_operands(op: Op, canon: &[u32]) -> impl Iterator<Item = NodeId> {
@@ -286,7 +329,7 @@ pub struct Analyzer<'p> {
 
 /// A node's value-numbering key: its operation with operands replaced by
 /// their value numbers and floats by their bits.
-fn key(op: &Op, canon: &[u32]) -> (u8, [u32; 3], [u64; 2]) {
+fn key(op: &Op, canon: &[u32]) -> Key {
     let c = |id: NodeId| canon[id.index()];
     let w = |w: Window| match w {
         Window::All => (0, 0, 0),
@@ -768,8 +811,7 @@ impl<'p> Analyzer<'p> {
     pub fn new(program: &'p Program) -> Self {
         let nodes = program.nodes();
         let mut canon = Vec::with_capacity(nodes.len());
-        let mut numbers: KeyMap<(u8, [u32; 3], [u64; 2]), u32> = KeyMap::default();
-        numbers.reserve(nodes.len());
+        let mut numbers = Numbering::new(nodes.len());
         let mut input_of = vec![NONE; nodes.len()];
         let mut inputs: Vec<Option<Interval>> = program
             .primitives()
@@ -779,7 +821,7 @@ impl<'p> Analyzer<'p> {
         let mut input_signal = Vec::new();
         let mut reduce_inputs: KeyMap<u32, u32> = KeyMap::default();
         for (i, n) in nodes.iter().enumerate() {
-            let c = *numbers.entry(key(&n.op, &canon)).or_insert(i as u32);
+            let c = numbers.number(key(&n.op, &canon), i as u32);
             canon.push(c);
             match n.op {
                 Op::Primitive(q) => input_of[i] = q,
@@ -1003,9 +1045,11 @@ impl<'p> Analyzer<'p> {
         if splits == 0 || (ends == Ends::Neither && whole.faults.is_empty()) {
             return Vec::new();
         }
-        let mut leaves: Vec<BoxResult> = Vec::new();
+        let mut leaves: Vec<BoxResult> = Vec::with_capacity(splits + 1);
         // Pieces no longer needed, whose buffers the next halves reuse.
-        let mut spare: Vec<BoxResult> = Vec::new();
+        let mut spare: Vec<BoxResult> = Vec::with_capacity(2 * splits + 2);
+        // Emptied lists of halves, reused by the next split.
+        let mut bufs: Vec<Vec<BoxResult>> = Vec::new();
         let lo_of = |b: &BoxResult| b.root.num().map_or(f64::NEG_INFINITY, |r| r.lo);
         let hi_of = |b: &BoxResult| b.root.num().map_or(f64::INFINITY, |r| r.hi);
         // A side where splitting the piece with the extreme bound moved that
@@ -1047,15 +1091,14 @@ impl<'p> Analyzer<'p> {
                 Some(k) => &leaves[k],
             };
             let candidates = self.split_vars(piece, whole);
-            if candidates.is_empty() {
+            if candidates.iter().all(Option::is_none) {
                 break;
             }
             // With a computed value and an input to split, try both and keep
             // the better halves.
             let mut best: Option<(Vec<BoxResult>, f64)> = None;
-            let mut halves_buf = Vec::new();
-            for (var, r) in candidates {
-                let mut halves = std::mem::take(&mut halves_buf);
+            for (var, r) in candidates.into_iter().flatten() {
+                let mut halves = bufs.pop().unwrap_or_default();
                 self.halves(piece, var, r, limit, &mut spare, &mut halves);
                 let (lo, hi) = width(&halves);
                 let faulty = halves.iter().filter(|h| !h.faults.is_empty()).count();
@@ -1067,11 +1110,11 @@ impl<'p> Analyzer<'p> {
                 if best.as_ref().is_none_or(|(_, s)| score < *s) {
                     if let Some((mut old, _)) = best.replace((halves, score)) {
                         spare.append(&mut old);
-                        halves_buf = old;
+                        bufs.push(old);
                     }
                 } else {
                     spare.append(&mut halves);
-                    halves_buf = halves;
+                    bufs.push(halves);
                 }
             }
             let mut halves = best.expect("a candidate").0;
@@ -1082,6 +1125,7 @@ impl<'p> Analyzer<'p> {
             }
             let pushed = halves.len();
             leaves.append(&mut halves);
+            bufs.push(halves);
             if leaves.is_empty() {
                 break; // cannot happen: the halves cover the piece
             }
@@ -1222,7 +1266,7 @@ impl<'p> Analyzer<'p> {
     /// The repeated slots to split piece `b` along: the input and the
     /// computed value whose ranges are widest relative to the whole box's
     /// (at most one of each).
-    fn split_vars(&self, b: &BoxResult, whole: &BoxResult) -> Vec<(usize, Interval)> {
+    fn split_vars(&self, b: &BoxResult, whole: &BoxResult) -> [Option<(usize, Interval)>; 2] {
         // [computed value, input]: values first, so they win ties below.
         let mut best: [Option<(usize, Interval, f64)>; 2] = [None, None];
         for &k in &self.repeated {
@@ -1243,7 +1287,7 @@ impl<'p> Analyzer<'p> {
                 best[kind] = Some((k, now, rel));
             }
         }
-        best.into_iter().flatten().map(|(k, r, _)| (k, r)).collect()
+        best.map(|b| b.map(|(k, r, _)| (k, r)))
     }
 
     /// Combines the whole box and its pieces into the result.

@@ -31,6 +31,19 @@ pub fn num(x: f64) -> String {
         return "0".to_string();
     }
     let a = x.abs();
+    if (1.0..1e15).contains(&a) && a.fract() == 0.0 {
+        // An integer: its digits are its shortest text (`{x}` writes no
+        // fraction), without the float formatter.
+        let mut s = String::with_capacity(16);
+        if x < 0.0 {
+            s.push('-');
+        }
+        let _ = write!(s, "{}", a as u64);
+        return s;
+    }
+    if let Some((m, exp)) = short_decimal(a) {
+        return num_of_decimal(x < 0.0, m, exp);
+    }
     if !x.is_finite() || (1e-4..1e15).contains(&a) {
         format!("{x}")
     } else {
@@ -38,9 +51,89 @@ pub fn num(x: f64) -> String {
     }
 }
 
+/// Powers of ten that are exact f64s.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The decimal `m × 10^exp` with at most 15 digits that reads back as `a`
+/// (positive and normal, below 1e15), found without the float formatter;
+/// `None` when `a` needs more digits. Two decimals of at most 15 digits
+/// never read back as one normal f64, so the one found, trailing zeros
+/// dropped, is `a`'s shortest text. (`a × 10^k` is within a quarter of the
+/// decimal's mantissa when there is one at `k`, so rounding finds it.)
+fn short_decimal(a: f64) -> Option<(u64, i32)> {
+    if !a.is_normal() || a >= 1e15 {
+        return None;
+    }
+    for (k, p) in POW10.iter().enumerate() {
+        let m = (a * p).round();
+        if m >= 1e15 {
+            return None;
+        }
+        let exp = -(k as i32);
+        if m >= 1.0 && read_decimal(m as u64, exp) == a {
+            return Some((m as u64, exp));
+        }
+    }
+    None
+}
+
+/// [`num`] of a normal f64 whose shortest round-trip digits are `m`'s
+/// (trailing zeros aside) times `10^exp`, without converting it again.
+fn num_of_decimal(negative: bool, m0: u64, exp0: i32) -> String {
+    let (mut m, mut exp) = (m0, exp0);
+    while m >= 10 && m % 10 == 0 {
+        m /= 10;
+        exp += 1;
+    }
+    let mut d = Digits {
+        digits: [0; 17],
+        len: 0,
+        exp: 0,
+    };
+    let mut rev = [0u8; 20];
+    while m > 0 || d.len == 0 {
+        rev[d.len] = (m % 10) as u8;
+        m /= 10;
+        d.len += 1;
+    }
+    if d.len > d.digits.len() {
+        let y = read_decimal(m0, exp0);
+        return num(if negative { -y } else { y });
+    }
+    for (k, &digit) in rev[..d.len].iter().rev().enumerate() {
+        d.digits[k] = digit;
+    }
+    d.exp = exp + d.len as i32 - 1;
+    d.text(negative)
+}
+
 /// A proven bound, as the shortest decimal within [`SLACK_ULPS`] f64 steps
 /// of it (never crossing 0).
 pub fn bound(x: f64) -> String {
+    let (a, negative) = (x.abs(), x < 0.0);
+    if x.is_finite()
+        && x != 0.0
+        && let Some(digits) = Digits::shortest(a)
+    {
+        // [`shortest_near`]'s first steps, writing the digits they settle
+        // on instead of converting the result again.
+        if digits.len <= 14 {
+            return digits.text(negative);
+        }
+        match digits.short_neighbour(a) {
+            Some(y) if y == a => return digits.text(negative),
+            // The 14-digit decimal `y` was read from (normal).
+            Some(_) => {
+                if let Some((m, exp)) = digits.rounded(14) {
+                    return num_of_decimal(negative, m, exp);
+                }
+            }
+            None => {}
+        }
+    }
     num(shortest_near(x))
 }
 
@@ -56,7 +149,14 @@ pub fn interval(i: Interval) -> String {
 /// [`RANGE_DIGITS`] significant digits, `lo` rounded down and `hi` up, so
 /// that the printed bounds read back as f64s `≤ lo` and `≥ hi`.
 pub fn range(lo: f64, hi: f64) -> String {
-    format!("[{}, {}]", outward(lo, false), outward(hi, true))
+    let (a, b) = (outward(lo, false), outward(hi, true));
+    let mut s = String::with_capacity(a.len() + b.len() + 4);
+    s.push('[');
+    s.push_str(&a);
+    s.push_str(", ");
+    s.push_str(&b);
+    s.push(']');
+    s
 }
 
 /// `x` with at most [`RANGE_DIGITS`] significant digits, rounded toward
@@ -70,7 +170,7 @@ fn outward(x: f64, up: bool) -> String {
         return num(x);
     };
     if digits.len <= RANGE_DIGITS {
-        return num(x);
+        return digits.text(x < 0.0);
     }
     if x < 0.0 {
         // Rounding −x the other way, then negating, rounds x this way.
@@ -93,7 +193,10 @@ fn outward(x: f64, up: bool) -> String {
     }
     match read(mantissa) {
         // The shortest text of the f64 it reads back as: no trailing zeros,
-        // and never more digits than the decimal it came from.
+        // and never more digits than the decimal it came from. For a normal
+        // f64 that is the decimal's own digits: two decimals of at most 15
+        // digits never read back as one normal f64.
+        y if y.is_normal() => num_of_decimal(false, mantissa, exp),
         y if y.is_finite() => num(y),
         // Rounded up past f64::MAX: the decimal itself (it reads back as ∞).
         _ => {
@@ -120,6 +223,13 @@ fn nearest_exact(x: f64) -> Option<(u64, i32)> {
 
 /// `m × 10^exp` read as an f64 (correctly rounded, as `str::parse` does).
 fn read_decimal(m: u64, exp: i32) -> f64 {
+    // Clinger's fast path (the one `str::parse` takes first): `m` and
+    // `10^|exp|` are exact f64s, so one correctly rounded operation gives
+    // the correctly rounded result.
+    if m < 1 << 53 && exp.unsigned_abs() < 23 {
+        let p = POW10[exp.unsigned_abs() as usize];
+        return if exp >= 0 { m as f64 * p } else { m as f64 / p };
+    }
     let mut buf = StackText::new();
     if write!(buf, "{m}e{exp}").is_err() {
         return f64::NAN;
@@ -169,6 +279,41 @@ struct Digits {
 }
 
 impl Digits {
+    /// What [`num`] writes for the f64 these are the shortest digits of
+    /// (negated when `negative`): decimal notation from 1e-4 up to 1e15,
+    /// exponent notation outside, as `{}` and `{:e}` write f64s.
+    fn text(&self, negative: bool) -> String {
+        let digits = &self.digits[..self.len];
+        let mut s = String::with_capacity(self.len + 8);
+        if negative {
+            s.push('-');
+        }
+        let push = |s: &mut String, ds: &[u8]| ds.iter().for_each(|&d| s.push((b'0' + d) as char));
+        if (-4..15).contains(&self.exp) {
+            if self.exp < 0 {
+                s.push_str("0.");
+                (0..-self.exp - 1).for_each(|_| s.push('0'));
+                push(&mut s, digits);
+            } else {
+                let int = self.exp as usize + 1;
+                push(&mut s, &digits[..int.min(self.len)]);
+                (self.len..int).for_each(|_| s.push('0'));
+                if self.len > int {
+                    s.push('.');
+                    push(&mut s, &digits[int..]);
+                }
+            }
+        } else {
+            push(&mut s, &digits[..1]);
+            if self.len > 1 {
+                s.push('.');
+                push(&mut s, &digits[1..]);
+            }
+            let _ = write!(s, "e{}", self.exp);
+        }
+        s
+    }
+
     /// The shortest round-trip digits of `x` (finite, positive).
     fn shortest(x: f64) -> Option<Digits> {
         let mut buf = StackText::new();
@@ -406,6 +551,76 @@ mod tests {
             // decimals, with rounding noise in the last digits.
             (-1e6f64..1e6, -1e3f64..1e3).prop_map(|(a, b)| a * 1e-3 + b / 7.0),
         ]
+    }
+
+    /// [`num`]'s definition: the float formatter's text.
+    fn num_slow(x: f64) -> String {
+        if x == 0.0 {
+            return "0".to_string();
+        }
+        let a = x.abs();
+        if !x.is_finite() || (1e-4..1e15).contains(&a) {
+            format!("{x}")
+        } else {
+            format!("{x:e}")
+        }
+    }
+
+    /// [`bound`]'s definition.
+    fn bound_slow(x: f64) -> String {
+        num_slow(shortest_near_slow(x))
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4096))]
+        /// The shortcuts write what the float formatter writes.
+        #[test]
+        fn texts_are_the_formatters(x in any_finite(), k in -20i32..20, m in 1u64..1_000_000_000_000_000) {
+            let int = x.trunc();
+            for y in [x, int, int * 1e-3, (m as f64) * 10f64.powi(k)] {
+                proptest::prop_assert_eq!(num(y), num_slow(y));
+                proptest::prop_assert_eq!(bound(y), bound_slow(y));
+                proptest::prop_assert_eq!(bound(-y), bound_slow(-y));
+            }
+        }
+
+        /// A decimal's digits are the shortest text of the normal f64 it
+        /// reads back as, and the fast path reads it as `str::parse` does.
+        #[test]
+        fn decimals_read_and_write_back(m in 1u64..100_000_000_000_000, k in -330i32..310, short in proptest::bool::ANY) {
+            let m = if short { m % 1_000_000_000 + 1 } else { m };
+            let y = read_decimal(m, k);
+            let parsed: f64 = format!("{m}e{k}").parse().unwrap();
+            proptest::prop_assert_eq!(y.to_bits(), parsed.to_bits());
+            if y.is_normal() {
+                proptest::prop_assert_eq!(num_of_decimal(false, m, k), num_slow(y));
+                proptest::prop_assert_eq!(num_of_decimal(true, m, k), num_slow(-y));
+            }
+        }
+    }
+
+    #[test]
+    fn texts_at_the_notation_edges() {
+        for x in [
+            1e-4,
+            1e-4f64.next_down(),
+            1e15,
+            1e15f64.next_down(),
+            999999999999999.0,
+            0.5,
+            1.0,
+            -3.0,
+            123.456,
+            1e22,
+            1e-7,
+            5e-324,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            0.1 + 0.2,
+        ] {
+            assert_eq!(num(x), num_slow(x), "{x:e}");
+            assert_eq!(bound(x), bound_slow(x), "{x:e}");
+        }
     }
 
     /// [`shortest_near`]'s definition: every neighbour's digits counted.

@@ -50,7 +50,9 @@ impl Point {
             if !s.is_empty() {
                 s.push_str(", ");
             }
-            let _ = write!(s, "{} = {}", p.name, num(*v));
+            s.push_str(&p.name);
+            s.push_str(" = ");
+            s.push_str(&num(*v));
         }
         if program.uses_signals() {
             let _ = write!(s, "; {} steps", self.steps());
@@ -299,6 +301,30 @@ impl Space {
         while improved && best_v < target && ev.budget > 0 && rounds < 8 {
             improved = false;
             rounds += 1;
+            for (i, cands) in self.prims.iter().enumerate() {
+                if fixed.get(i).copied().unwrap_or(false) {
+                    continue;
+                }
+                for &c in cands {
+                    if best.prims[i] == c || best_v >= target || ev.budget == 0 {
+                        continue;
+                    }
+                    // Tried in place (the objective only reads the point),
+                    // and put back unless it is better.
+                    let was = best.prims[i];
+                    best.prims[i] = c;
+                    let v = score(objective(ev, &best));
+                    if v > best_v {
+                        best_v = v;
+                        improved = true;
+                    } else {
+                        best.prims[i] = was;
+                    }
+                }
+            }
+            if self.used_signals.is_empty() {
+                continue;
+            }
             let mut try_point =
                 |p: Point, best: &mut Point, best_v: &mut f64, ev: &mut Evaluator<'_>| {
                     let v = score(objective(ev, &p));
@@ -310,22 +336,6 @@ impl Space {
                         false
                     }
                 };
-            for (i, cands) in self.prims.iter().enumerate() {
-                if fixed.get(i).copied().unwrap_or(false) {
-                    continue;
-                }
-                for &c in cands {
-                    if best.prims[i] == c || best_v >= target || ev.budget == 0 {
-                        continue;
-                    }
-                    let mut p = best.clone();
-                    p.prims[i] = c;
-                    improved |= try_point(p, &mut best, &mut best_v, ev);
-                }
-            }
-            if self.used_signals.is_empty() {
-                continue;
-            }
             for &t in &self.steps {
                 if best.steps() == t || best_v >= target || ev.budget == 0 {
                     continue;
