@@ -328,28 +328,7 @@ pub fn train_in<E: Environment, P: Policy<E>>(
     tch::set_num_threads(1);
     let start = Instant::now();
     let cpu_start = thread_cpu_seconds();
-    let deadline = {
-        let own = (cfg.wall_time_limit_s > 0.0)
-            .then(|| start + Duration::from_secs_f64(cfg.wall_time_limit_s));
-        match (own, opts.deadline) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        }
-    };
-    let limit_s = deadline.map_or(0.0, |d| d.saturating_duration_since(start).as_secs_f64());
-    let check_time = |iteration: usize| -> Result<(), TrainError> {
-        if opts
-            .cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::Relaxed))
-        {
-            return Err(TrainError::Cancelled { iteration });
-        }
-        if deadline.is_some_and(|d| Instant::now() >= d) {
-            return Err(TrainError::TimedOut { iteration, limit_s });
-        }
-        Ok(())
-    };
+    let clock = Clock::new(cfg, opts, start);
 
     let policy = match &opts.init {
         Some(dir) => P::load(env, dir)?,
@@ -361,150 +340,25 @@ pub fn train_in<E: Environment, P: Policy<E>>(
         )?,
     };
     let g = &cfg.grpo;
-    let mut learner = Learner::new(policy, g)?;
-    let mut task_rng = ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, 2));
-    let mut act_rng = ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, 3));
-    let horizon = cfg.env.horizon.unwrap_or(env.default_horizon());
-    let train_sampling = Sampling {
-        temperature: g.temperature,
-        greedy: false,
+    let mut run = InnerRun {
+        env,
+        cfg,
+        reward,
+        learner: Learner::new(policy, g)?,
+        task_rng: ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, 2)),
+        act_rng: ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, 3)),
+        horizon: cfg.env.horizon.unwrap_or(env.default_horizon()),
+        timings: Timings::default(),
+        phases: CpuPhases::default(),
+        rewards: Vec::new(),
+        columns: None,
     };
-    let eval_sampling = eval_sampling(cfg);
-    // Every evaluation of this run: `n` tasks of `split` from task `first`,
-    // same horizon and sampling.
-    let evaluate = |policy: &P, split: Split, first: u64, n: usize| {
-        let among: &[String] = if split == Split::VALIDATION {
-            &cfg.env.validation_families
-        } else {
-            &[]
-        };
-        let tasks = rollout::TaskSlice {
-            split,
-            first,
-            n,
-            among,
-        };
-        rollout::evaluate_from(env, policy, tasks, horizon, eval_sampling)
-    };
-
-    let mut metrics_file = match &opts.out {
-        Some(dir) => {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("creating run directory {}", dir.display()))?;
-            std::fs::write(dir.join(files::CONFIG), cfg.to_toml())
-                .with_context(|| format!("writing {}", dir.join(files::CONFIG).display()))?;
-            if let Some(src) = &reward.source {
-                std::fs::write(dir.join(files::REWARD), src)
-                    .with_context(|| format!("writing {}", dir.join(files::REWARD).display()))?;
-            }
-            let p = dir.join(files::METRICS);
-            Some(BufWriter::new(
-                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-            ))
-        }
-        None => None,
-    };
-
-    let bar = if opts.progress {
-        let b = ProgressBar::new(g.max_steps as u64);
-        b.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        b.set_prefix("train");
-        b
-    } else {
-        ProgressBar::hidden()
-    };
-
-    let mut timings = Timings::default();
-    let mut phases = CpuPhases::default();
+    let mut metrics_file = open_run_dir(opts, cfg, reward)?;
+    let bar = progress_bar(opts.progress, g.max_steps);
     let mut metrics = Vec::with_capacity(g.max_steps);
-    let mut rewards = Vec::new();
-    let mut columns = None;
     for iteration in 1..=g.max_steps {
-        check_time(iteration)?;
-        let it_start = Instant::now();
-        let tasks: Vec<E::Task> = (0..g.tasks_per_step)
-            .map(|_| env.task_among(Split::TRAIN, task_rng.random(), &cfg.env.train_families))
-            .collect();
-        let t0 = Instant::now();
-        let c0 = thread_cpu_seconds();
-        let rollout::Rollout {
-            trajectories: batch,
-            record,
-        } = rollout::rollout(
-            env,
-            &learner.policy,
-            &tasks,
-            g.num_generations,
-            horizon,
-            train_sampling,
-            &mut act_rng,
-        )?;
-        timings.rollout_s += t0.elapsed().as_secs_f64();
-        phases.rollout_s += cpu_since(c0);
-        timings.env_steps += batch.steps() as u64;
-
-        let t1 = Instant::now();
-        let c1 = thread_cpu_seconds();
-        let map = match &columns {
-            Some(m) => m,
-            None => columns.insert(reward.columns(&batch)?),
-        };
-        reward.score(&batch, map, &mut rewards)?;
-        timings.score_s += t1.elapsed().as_secs_f64();
-        phases.score_s += cpu_since(c1);
-        if let Some(k) = rewards.iter().position(|r| !r.is_finite()) {
-            return Err(TrainError::NonFinite {
-                iteration,
-                what: format!(
-                    "the reward of trajectory {k} is {} ({})",
-                    rewards[k], reward.name
-                ),
-            });
-        }
-
-        let (adv, step_groups) = step_advantages(cfg, &batch, &rewards);
-        let t2 = Instant::now();
-        let stats = learner.update(&batch, &record, &adv).map_err(|e| match e {
-            UpdateError::NonFiniteLoss(v) => TrainError::NonFinite {
-                iteration,
-                what: format!("the GRPO loss is {v}"),
-            },
-            UpdateError::Torch(e) => TrainError::Failed(e),
-        })?;
-        timings.update_s += t2.elapsed().as_secs_f64();
-
-        let validation =
-            if cfg.eval.every > 0 && iteration % cfg.eval.every == 0 && iteration < g.max_steps {
-                let t3 = Instant::now();
-                let c3 = thread_cpu_seconds();
-                let v = evaluate(
-                    &learner.policy,
-                    Split::VALIDATION,
-                    cfg.eval.validation_first,
-                    cfg.eval.validation_tasks,
-                )?;
-                timings.eval_s += t3.elapsed().as_secs_f64();
-                phases.eval_s += cpu_since(c3);
-                Some(v)
-            } else {
-                None
-            };
-
-        let mut m = iteration_metrics(
-            iteration,
-            &batch,
-            &rewards,
-            g.num_generations,
-            stats,
-            it_start,
-            validation.as_ref().map(|v| v.success),
-        );
-        m.step_groups = step_groups;
-        m.validation_progress = validation.map(|v| v.progress);
+        clock.check(iteration)?;
+        let m = run.iteration(iteration)?;
         bar.set_message(format!(
             "reward {:.3} success {:.2}",
             m.reward_mean, m.success_rate
@@ -519,57 +373,290 @@ pub fn train_in<E: Environment, P: Policy<E>>(
         metrics.push(m);
     }
     bar.finish_and_clear();
+    clock.check(g.max_steps)?;
+    run.finish(opts, metrics, start, cpu_start)
+}
 
-    check_time(g.max_steps)?;
-    let t3 = Instant::now();
-    let c3 = thread_cpu_seconds();
-    let validation = evaluate(
-        &learner.policy,
-        Split::VALIDATION,
-        cfg.eval.validation_first,
-        cfg.eval.validation_tasks,
-    )?;
-    let mut tests = Vec::new();
-    if opts.evaluate_tests {
-        for &split in env.test_splits() {
-            tests.push(evaluate(&learner.policy, split, 0, cfg.eval.test_tasks)?);
+/// A run's wall-time limit (its own `wall_time_limit_s` or the caller's
+/// deadline, whichever comes first) and the caller's cancel flag.
+struct Clock<'a> {
+    deadline: Option<Instant>,
+    limit_s: f64,
+    cancel: Option<&'a AtomicBool>,
+}
+
+impl<'a> Clock<'a> {
+    fn new(cfg: &TrainConfig, opts: &'a TrainOptions, start: Instant) -> Clock<'a> {
+        let own = (cfg.wall_time_limit_s > 0.0)
+            .then(|| start + Duration::from_secs_f64(cfg.wall_time_limit_s));
+        let deadline = match (own, opts.deadline) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        Clock {
+            deadline,
+            limit_s: deadline.map_or(0.0, |d| d.saturating_duration_since(start).as_secs_f64()),
+            cancel: opts.cancel.as_deref(),
         }
     }
-    timings.eval_s += t3.elapsed().as_secs_f64();
-    phases.eval_s += cpu_since(c3);
-    timings.total_s = start.elapsed().as_secs_f64();
-    timings.cpu_s = match (cpu_start, thread_cpu_seconds()) {
-        (Some(a), Some(b)) => Some(b - a),
-        _ => None,
-    };
-    let u = learner.cpu();
-    timings.cpu_phases = timings.cpu_s.map(|_| CpuPhases {
-        update_forward_s: u.forward_s,
-        update_backward_s: u.backward_s,
-        update_optimiser_s: u.optimiser_s,
-        ..phases
-    });
-    let loop_s = timings.rollout_s + timings.score_s + timings.update_s;
-    let summary = Summary {
-        reward: reward.name.clone(),
-        seed: cfg.seed,
-        iterations: g.max_steps,
-        validation,
-        tests,
-        timings,
-        env_steps_per_s: timings.env_steps as f64 / timings.rollout_s.max(1e-9),
-        scoring_share: timings.score_s / loop_s.max(1e-9),
-    };
-    if let Some(dir) = &opts.out {
-        learner.policy.save(&dir.join(files::POLICY))?;
-        let p = dir.join(files::SUMMARY);
-        let text = serde_json::to_string_pretty(&summary).context("serialising summary")?;
-        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+
+    /// Whether the run may go on at `iteration`.
+    fn check(&self, iteration: usize) -> Result<(), TrainError> {
+        if self.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Err(TrainError::Cancelled { iteration });
+        }
+        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(TrainError::TimedOut {
+                iteration,
+                limit_s: self.limit_s,
+            });
+        }
+        Ok(())
     }
-    Ok(Trained {
-        policy: learner.policy,
-        result: TrainResult { metrics, summary },
-    })
+}
+
+/// Creates the run directory with its config and reward, and opens its
+/// metrics file (`None` without a directory).
+fn open_run_dir(
+    opts: &TrainOptions,
+    cfg: &TrainConfig,
+    reward: &Reward,
+) -> Result<Option<BufWriter<File>>, TrainError> {
+    let Some(dir) = &opts.out else {
+        return Ok(None);
+    };
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("creating run directory {}", dir.display()))?;
+    std::fs::write(dir.join(files::CONFIG), cfg.to_toml())
+        .with_context(|| format!("writing {}", dir.join(files::CONFIG).display()))?;
+    if let Some(src) = &reward.source {
+        std::fs::write(dir.join(files::REWARD), src)
+            .with_context(|| format!("writing {}", dir.join(files::REWARD).display()))?;
+    }
+    let p = dir.join(files::METRICS);
+    Ok(Some(BufWriter::new(
+        File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+    )))
+}
+
+/// The terminal progress bar of `derl train` (hidden unless `shown`).
+fn progress_bar(shown: bool, steps: usize) -> ProgressBar {
+    if !shown {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(steps as u64);
+    b.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    b.set_prefix("train");
+    b
+}
+
+/// One inner run in progress: what its iterations read and what they
+/// accumulate (the learner, the random streams, the timings).
+struct InnerRun<'a, E: Environment, P: Policy<E>> {
+    env: &'a E,
+    cfg: &'a TrainConfig,
+    reward: &'a Reward,
+    learner: Learner<P>,
+    task_rng: ChaCha8Rng,
+    act_rng: ChaCha8Rng,
+    horizon: usize,
+    timings: Timings,
+    phases: CpuPhases,
+    /// The last batch's rewards (the buffer is reused).
+    rewards: Vec<f64>,
+    /// The reward's columns in the batch layout, resolved on the first batch.
+    columns: Option<crate::trajectory::ColumnMap>,
+}
+
+impl<E: Environment, P: Policy<E>> InnerRun<'_, E, P> {
+    /// Plays `n` tasks of `split` from task `first` at the run's horizon and
+    /// evaluation sampling (validation among `env.validation_families`),
+    /// timed as evaluation.
+    fn evaluate(&mut self, split: Split, first: u64, n: usize) -> Result<SplitScore, TrainError> {
+        let t = Instant::now();
+        let c = thread_cpu_seconds();
+        let among: &[String] = if split == Split::VALIDATION {
+            &self.cfg.env.validation_families
+        } else {
+            &[]
+        };
+        let tasks = rollout::TaskSlice {
+            split,
+            first,
+            n,
+            among,
+        };
+        let sampling = eval_sampling(self.cfg);
+        let score = rollout::evaluate_from(
+            self.env,
+            &self.learner.policy,
+            tasks,
+            self.horizon,
+            sampling,
+        )?;
+        self.timings.eval_s += t.elapsed().as_secs_f64();
+        self.phases.eval_s += cpu_since(c);
+        Ok(score)
+    }
+
+    /// The validation split of this run.
+    fn validate(&mut self) -> Result<SplitScore, TrainError> {
+        let e = &self.cfg.eval;
+        self.evaluate(Split::VALIDATION, e.validation_first, e.validation_tasks)
+    }
+
+    /// Iteration `iteration`: a batch of rollouts, its rewards, one GRPO
+    /// update and, every `eval.every` iterations, a validation.
+    fn iteration(&mut self, iteration: usize) -> Result<IterationMetrics, TrainError> {
+        let (env, cfg, g) = (self.env, self.cfg, &self.cfg.grpo);
+        let it_start = Instant::now();
+        let tasks: Vec<E::Task> = (0..g.tasks_per_step)
+            .map(|_| {
+                let index = self.task_rng.random();
+                env.task_among(Split::TRAIN, index, &cfg.env.train_families)
+            })
+            .collect();
+        let t0 = Instant::now();
+        let c0 = thread_cpu_seconds();
+        let sampling = Sampling {
+            temperature: g.temperature,
+            greedy: false,
+        };
+        let rollout::Rollout {
+            trajectories: batch,
+            record,
+        } = rollout::rollout(
+            env,
+            &self.learner.policy,
+            &tasks,
+            g.num_generations,
+            self.horizon,
+            sampling,
+            &mut self.act_rng,
+        )?;
+        self.timings.rollout_s += t0.elapsed().as_secs_f64();
+        self.phases.rollout_s += cpu_since(c0);
+        self.timings.env_steps += batch.steps() as u64;
+        self.score(iteration, &batch)?;
+
+        let (adv, step_groups) = step_advantages(cfg, &batch, &self.rewards);
+        let t2 = Instant::now();
+        let stats = self
+            .learner
+            .update(&batch, &record, &adv)
+            .map_err(|e| match e {
+                UpdateError::NonFiniteLoss(v) => TrainError::NonFinite {
+                    iteration,
+                    what: format!("the GRPO loss is {v}"),
+                },
+                UpdateError::Torch(e) => TrainError::Failed(e),
+            })?;
+        self.timings.update_s += t2.elapsed().as_secs_f64();
+
+        let every = cfg.eval.every;
+        let validation = if every > 0 && iteration.is_multiple_of(every) && iteration < g.max_steps
+        {
+            Some(self.validate()?)
+        } else {
+            None
+        };
+        let mut m = iteration_metrics(
+            iteration,
+            &batch,
+            &self.rewards,
+            g.num_generations,
+            stats,
+            it_start,
+            validation.as_ref().map(|v| v.success),
+        );
+        m.step_groups = step_groups;
+        m.validation_progress = validation.map(|v| v.progress);
+        Ok(m)
+    }
+
+    /// Scores `batch` into `self.rewards`; a non-finite reward stops the run.
+    fn score(
+        &mut self,
+        iteration: usize,
+        batch: &crate::trajectory::Trajectories,
+    ) -> Result<(), TrainError> {
+        let t1 = Instant::now();
+        let c1 = thread_cpu_seconds();
+        let reward = self.reward;
+        let map = match &self.columns {
+            Some(m) => m,
+            None => self.columns.insert(reward.columns(batch)?),
+        };
+        reward.score(batch, map, &mut self.rewards)?;
+        self.timings.score_s += t1.elapsed().as_secs_f64();
+        self.phases.score_s += cpu_since(c1);
+        if let Some(k) = self.rewards.iter().position(|r| !r.is_finite()) {
+            return Err(TrainError::NonFinite {
+                iteration,
+                what: format!(
+                    "the reward of trajectory {k} is {} ({})",
+                    self.rewards[k], reward.name
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The end of the run: validation and (with `evaluate_tests`) the test
+    /// splits, the summary, and the policy and summary in the run directory.
+    fn finish(
+        mut self,
+        opts: &TrainOptions,
+        metrics: Vec<IterationMetrics>,
+        start: Instant,
+        cpu_start: Option<f64>,
+    ) -> Result<Trained<P>, TrainError> {
+        let validation = self.validate()?;
+        let mut tests = Vec::new();
+        if opts.evaluate_tests {
+            for &split in self.env.test_splits() {
+                tests.push(self.evaluate(split, 0, self.cfg.eval.test_tasks)?);
+            }
+        }
+        let mut timings = self.timings;
+        timings.total_s = start.elapsed().as_secs_f64();
+        timings.cpu_s = match (cpu_start, thread_cpu_seconds()) {
+            (Some(a), Some(b)) => Some(b - a),
+            _ => None,
+        };
+        let u = self.learner.cpu();
+        timings.cpu_phases = timings.cpu_s.map(|_| CpuPhases {
+            update_forward_s: u.forward_s,
+            update_backward_s: u.backward_s,
+            update_optimiser_s: u.optimiser_s,
+            ..self.phases
+        });
+        let loop_s = timings.rollout_s + timings.score_s + timings.update_s;
+        let summary = Summary {
+            reward: self.reward.name.clone(),
+            seed: self.cfg.seed,
+            iterations: self.cfg.grpo.max_steps,
+            validation,
+            tests,
+            timings,
+            env_steps_per_s: timings.env_steps as f64 / timings.rollout_s.max(1e-9),
+            scoring_share: timings.score_s / loop_s.max(1e-9),
+        };
+        if let Some(dir) = &opts.out {
+            self.learner.policy.save(&dir.join(files::POLICY))?;
+            let p = dir.join(files::SUMMARY);
+            let text = serde_json::to_string_pretty(&summary).context("serialising summary")?;
+            std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        }
+        Ok(Trained {
+            policy: self.learner.policy,
+            result: TrainResult { metrics, summary },
+        })
+    }
 }
 
 fn iteration_metrics(
