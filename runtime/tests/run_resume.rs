@@ -202,6 +202,44 @@ fn sigkill_mid_iteration_then_resume_loses_nothing_and_matches_an_uninterrupted_
         .unwrap();
     assert!(st.success());
     assert!(b.join("results.json").exists() && b.join("results.md").exists());
+    // Leave-one-family-out validation (the default here): race.json names
+    // each block's held-out family, every inner run of a block validates on
+    // it and trains on the others, and results.md says what a score was.
+    let race: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("race.json")).unwrap()).unwrap();
+    let held: Vec<String> = race["blocks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|blk| blk["families"]["held_out"].as_str().unwrap().to_string())
+        .collect();
+    assert!(!held.is_empty());
+    let configs = finished_results(&b)
+        .into_iter()
+        .filter_map(|(p, _)| {
+            let cfg = p.parent()?.join("config.toml");
+            let block: usize = p
+                .parent()?
+                .file_name()?
+                .to_str()?
+                .strip_prefix("seed-")?
+                .parse()
+                .ok()?;
+            Some((block, std::fs::read_to_string(cfg).ok()?))
+        })
+        .collect::<Vec<_>>();
+    assert!(!configs.is_empty());
+    for (block, cfg) in &configs {
+        let t: derl_runtime::config::TrainConfig = toml::from_str(cfg).unwrap();
+        assert_eq!(t.env.validation_families, [held[*block].clone()]);
+        assert_eq!(t.env.train_families.len(), 3);
+        assert!(!t.env.train_families.contains(&held[*block]));
+    }
+    let md = std::fs::read_to_string(b.join("results.md")).unwrap();
+    assert!(
+        md.contains("scored by its validation success on that one"),
+        "{md}"
+    );
 
     // No finished inner result was lost or redone: each file is unchanged,
     // and the resumed attempt logged that it reused it.

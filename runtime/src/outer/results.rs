@@ -540,7 +540,7 @@ pub fn write(
         ));
     }
     if let Some(p) = pick {
-        md.push_str(&race_markdown(state, p, calibration));
+        md.push_str(&race_markdown(cfg, state, p, calibration));
     }
     md.push_str(&search_markdown(cfg, state, &search));
     fsx::write_atomic(&dir.join(files::RESULTS_MD), md.as_bytes())?;
@@ -597,7 +597,12 @@ fn scores(v: &[f64]) -> String {
 
 /// The race as markdown: the verdict, the finalists' per-seed scores,
 /// and the calibration.
-fn race_markdown(state: &RunState, p: &Pick, calibration: Option<&Calibration>) -> String {
+fn race_markdown(
+    cfg: &RunConfig,
+    state: &RunState,
+    p: &Pick,
+    calibration: Option<&Calibration>,
+) -> String {
     let mut md = format!(
         "\n## Race ({})\n\n**{}** `{}` ({}): {}.\n\n",
         p.search,
@@ -627,6 +632,22 @@ fn race_markdown(state: &RunState, p: &Pick, calibration: Option<&Calibration>) 
             race.finalists().len(),
             race.config.max_blocks()
         ));
+        let held: Vec<String> = (0..race.config.max_blocks())
+            .filter_map(|b| {
+                super::search::block_families(cfg, b).map(|f| format!("{} {}", b + 1, f.held_out))
+            })
+            .collect();
+        if !held.is_empty() {
+            // What each per-seed score below was measured on (leave one family out).
+            md.push_str(&format!(
+                "Each seed trains on the seen families but one and is scored by its validation {} on that one: {}.\n\n",
+                match cfg.outer.measure {
+                    Measure::Success => "success",
+                    Measure::Progress => "progress",
+                },
+                held.join(", ")
+            ));
+        }
         md.push_str("| | entry | kind | per-seed scores | mean |\n|---|---|---|---|---|\n");
         for i in race.finalists().into_iter().take(8) {
             let e = &race.entries[i];
