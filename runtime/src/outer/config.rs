@@ -58,6 +58,16 @@ pub enum Measure {
     Progress,
 }
 
+impl Measure {
+    /// Its name in configs, files and `DERL_MEASURE`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Measure::Success => "success",
+            Measure::Progress => "progress",
+        }
+    }
+}
+
 /// `[outer]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -25,7 +25,7 @@ use std::sync::atomic::AtomicBool;
 
 use serde::Deserialize;
 
-use super::config::{Measure, Score};
+use super::config::Score;
 use super::exec::{InnerRecord, Job, SplitResult, Status, score_of};
 use super::task::{Outcome, Task};
 
@@ -92,15 +92,7 @@ pub fn vars(job: &Job, out: &Path) -> Result<Vec<(&'static str, &'static str, St
         ),
         // Leave-one-family-out validation: the families to train and to
         // validate on, comma-separated (empty: every seen family).
-        (
-            "DERL_MEASURE",
-            "{measure}",
-            match job.measure {
-                Measure::Success => "success",
-                Measure::Progress => "progress",
-            }
-            .to_string(),
-        ),
+        ("DERL_MEASURE", "{measure}", job.measure.name().to_string()),
         (
             "DERL_TRAIN_FAMILIES",
             "{train_families}",
@@ -261,6 +253,7 @@ fn score(r: &TrainerResult, max_steps: usize, kind: Score, seconds: f64) -> Inne
 mod tests {
     use super::*;
     use crate::config::TrainConfig;
+    use crate::outer::config::Measure;
     use crate::reward::{FnScorer, Reward};
 
     /// The default environment's reward domain (the jobs' `env.name`).

@@ -641,10 +641,7 @@ fn race_markdown(
             // What each per-seed score below was measured on (leave one family out).
             md.push_str(&format!(
                 "Each seed trains on the seen families but one and is scored by its validation {} on that one: {}.\n\n",
-                match cfg.outer.measure {
-                    Measure::Success => "success",
-                    Measure::Progress => "progress",
-                },
+                cfg.outer.measure.name(),
                 held.join(", ")
             ));
         }
